@@ -79,6 +79,10 @@ class BenchmarkConfig:
     """train | test (procedural split) or a folder of meshes."""
     nerf_steps: int | None = None
     """Training steps per NeRF reconstruction (None: the preset's)."""
+    nerf_warm_start_steps: int | None = None
+    """None: every NeRF reconstruction from scratch (the paper). An int: the attempts after the
+    first of a round warm-start from the round's previous NeRF and train this many steps
+    (`benchmarks/nerf_warm_start.py` measures what it costs in depth RMSE)."""
     rmse_stride: int = 2
     """Depth RMSE over every rmse_stride-th pixel of each view (all methods alike)."""
 
@@ -134,8 +138,11 @@ class RoundRunner:
             if self._detector is None:
                 self._detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND)
             options = {}
-            if METHODS[method].reconstructor == "nerf" and self.config.nerf_steps is not None:
-                options["steps"] = self.config.nerf_steps
+            if METHODS[method].reconstructor == "nerf":
+                if self.config.nerf_steps is not None:
+                    options["steps"] = self.config.nerf_steps
+                if self.config.nerf_warm_start_steps is not None:
+                    options["warm_start_steps"] = self.config.nerf_warm_start_steps
             self._agents[method] = make_agent(
                 method, workspace, detector=self._detector, reconstructor_options=options
             )
@@ -155,6 +162,7 @@ class RoundRunner:
         )
         start = time.perf_counter()
         obs, info = env.reset(seed=seed)
+        agent.reset()
         objects = int(info["objects_at_start"])
         attempt, rmses = 0, []
         end, step_info = "failures", info
@@ -269,8 +277,17 @@ class RunLog:
 # -- scheduling ---------------------------------------------------------------------------------
 
 
-def _worker(config: BenchmarkConfig, tasks: Any, events: Any) -> None:
+def _share_cores(threads: int) -> None:
+    """Give this process `threads` torch threads: workers that each took every core (torch's
+    default) would oversubscribe the machine with the NeRF's OpenMP threads."""
+    import torch
+
+    torch.set_num_threads(max(1, threads))
+
+
+def _worker(config: BenchmarkConfig, tasks: Any, events: Any, threads: int) -> None:
     """Worker process: run the rounds it is given, send every line to the parent."""
+    _share_cores(threads)
     runner = RoundRunner(config)
     try:
         while (key := tasks.get()) is not None:
@@ -342,10 +359,12 @@ def run_benchmark(
     else:
         config_path.write_text(json.dumps(_config_json(config), indent=2) + "\n")
     committed = recover_run_dir(run_dir)
+    # Round-major: a run stopped part-way has about as many rounds in every cell, so its
+    # partial tables compare methods on the same scenes.
     todo = [
         (*cell, r)
-        for cell in config.cells()
         for r in range(config.rounds)
+        for cell in config.cells()
         if (*cell, r) not in committed
     ]
     if max_rounds is not None:
@@ -399,7 +418,10 @@ def _run_parallel(
     count = min(workers, len(todo))
     for _ in range(count):
         tasks.put(None)
-    procs = [ctx.Process(target=_worker, args=(config, tasks, events)) for _ in range(count)]
+    threads = (os.cpu_count() or 1) // count
+    procs = [
+        ctx.Process(target=_worker, args=(config, tasks, events, threads)) for _ in range(count)
+    ]
     for p in procs:
         p.start()
     running = count
@@ -427,6 +449,7 @@ class _RoundActor:
     """A Ray actor: one `RoundRunner`, so environments and agents are built once per actor."""
 
     def __init__(self, config: BenchmarkConfig) -> None:
+        _share_cores(1)  # the actor holds one of the cluster's CPUs
         self.runner = RoundRunner(config)
 
     def run(self, key: RoundKey) -> dict:
@@ -523,7 +546,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[BenchmarkConfig | None, a
         if isinstance(f.default, tuple):
             kind = int if f.name == "image_size" else str
             parser.add_argument(flag, nargs="+", type=kind, default=None, help=docs.get(f.name))
-        elif f.name == "nerf_steps":
+        elif f.name in ("nerf_steps", "nerf_warm_start_steps"):
             parser.add_argument(flag, type=int, default=None, help=docs.get(f.name))
         else:
             parser.add_argument(flag, type=type(f.default), default=None, help=docs.get(f.name))

@@ -1,11 +1,11 @@
 """The grasping ceiling: the built-in detector on ground-truth clouds, in clutter-removal rounds.
 
 Every view of the observation is back-projected with its ground-truth depth
-(`info["gt_depth"]`, which a policy never sees), the views are fused in the world frame, cropped
-to the workspace, thinned to 2 mm voxels, capped at 50k points and handed to the `antipodal`
-detector, configured
-with the simulated hand's geometry (`rgbgrasp_env.robot.HAND`, whose fingers are longer than
-the real Panda's). The best grasp is executed; no grasp ends the round. Perception is perfect
+(`info["gt_depth"]`, which a policy never sees), the views are fused in the world frame by the
+`gt-depth` oracle reconstructor (cropped to the workspace grown by its margin, thinned to 2 mm
+voxels, capped at 50k points) and handed to the `antipodal` detector, configured with the
+simulated hand's geometry (`rgbgrasp_env.robot.HAND`, whose fingers are longer than the real
+Panda's). The best grasp is executed; no grasp ends the round. Perception is perfect
 here, so every failure is the detector's (or the robot's): the number every perception method
 is measured against.
 
@@ -30,11 +30,9 @@ import numpy as np
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
-from rgbgrasp_agent.grasping.point_cloud import voxel_downsample
+from rgbgrasp_agent.reconstruction import GroundTruthDepthReconstructor
 from rgbgrasp_env.workspace import Workspace
 
-CLOUD_POINTS = 50_000
-FUSION_VOXEL = 0.002
 DEFAULT_ROWS = [
     "isolated:diffuse:20",
     "pile:diffuse:8",
@@ -44,38 +42,18 @@ DEFAULT_ROWS = [
 ]
 
 
-def fuse_depth(
-    depth: np.ndarray, cam2world_cv: np.ndarray, K: np.ndarray, workspace: Workspace
-) -> np.ndarray:
-    """World-frame points (N, 3) of (V, H, W) z-depth maps (0 = invalid), cropped to `workspace`.
-
-    Pixel (u, v) = (column, row) has its centre at integer coordinates, as `intrinsic_cv` says.
-    """
-    v_count, h, w = depth.shape
-    u, v = np.meshgrid(np.arange(w), np.arange(h))
-    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u, float)], -1)
-    clouds = []
-    for k in range(v_count):
-        z = depth[k]
-        valid = z > 0
-        cam = rays[valid] * z[valid, None]
-        world = cam @ cam2world_cv[k, :3, :3].T + cam2world_cv[k, :3, 3]
-        clouds.append(world[workspace.contains(world, margin=0.02)])
-    return np.concatenate(clouds) if clouds else np.zeros((0, 3))
-
-
-def run_round(env, detector, workspace: Workspace, seed: int, rng: np.random.Generator) -> dict:
+def run_round(
+    env, reconstructor: GroundTruthDepthReconstructor, detector, workspace: Workspace, seed: int
+) -> dict:
     obs, info = env.reset(seed=seed)
     attempts = successes = 0
     reasons: collections.Counter = collections.Counter()
     detect_s: list[float] = []
     start = info["objects_at_start"]
     while True:
-        cloud = fuse_depth(info["gt_depth"], obs["cam2world_cv"], obs["intrinsic_cv"], workspace)
-        # Fusing views stacks points where they overlap; thin evenly before capping the count.
-        cloud, _ = voxel_downsample(cloud, FUSION_VOXEL)
-        if len(cloud) > CLOUD_POINTS:
-            cloud = cloud[rng.choice(len(cloud), CLOUD_POINTS, replace=False)]
+        cloud = reconstructor.reconstruct({**obs, "gt_depth": info["gt_depth"]}).point_cloud(
+            workspace
+        )
         t0 = time.perf_counter()
         grasps = detector.detect(cloud, workspace) if len(cloud) else []
         detect_s.append(time.perf_counter() - t0)
@@ -133,6 +111,7 @@ def main() -> None:
     workspace = Workspace()
     options = {name: json.loads(value) for name, value in args.detector_option}
     detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND, **options)
+    reconstructor = GroundTruthDepthReconstructor()
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)
     round_log = open(args.out / "grasp_ceiling_rounds.jsonl", "w")  # one line per round, as run
@@ -151,7 +130,7 @@ def main() -> None:
         rounds = []
         for r in range(int(n_rounds)):
             seed = args.seed + r
-            result = run_round(env, detector, workspace, seed, np.random.default_rng(seed))
+            result = run_round(env, reconstructor, detector, workspace, seed)
             rounds.append(result)
             round_log.write(json.dumps({"scene": scene, "materials": materials, **result}) + "\n")
             round_log.flush()

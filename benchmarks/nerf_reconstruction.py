@@ -7,32 +7,29 @@ Chamfer distance and the share of ground-truth surface points with a reconstruct
 5 mm. Rows go to ``benchmarks/results/reconstruction.json`` (shared results shape) and a Markdown
 table beside it.
 
-The depth prior of the rank loss is a STAND-IN until the learned prior ships: ground-truth depth
-through a monotone distortion (sqrt), times a smooth image-scale random field of +-5% (like a
-monocular network's low-frequency errors) plus per-pixel noise of 0.002 (about 0.3% of the
-prior's value). Rows say ``"prior": "stand-in"``. A first run with a +-10% field varying at
-patch scale plus 1% pixel noise broke the local order the rank loss relies on and made
-``rgbgrasp`` worse than ``rgbgrasp-no-rank`` (28.6 vs 21.8 mm on env pile seed 0).
+The depth prior of the rank loss is the shipped network (`--prior learned`, the default), or a
+STAND-IN built from ground truth (`--prior stand-in`, for studying the loss apart from the
+prior's errors): ground-truth depth through a monotone distortion (sqrt), times a smooth
+image-scale random field of +-5% (like a monocular network's low-frequency errors) plus
+per-pixel noise of 0.002 (about 0.3% of the prior's value). Rows say which prior the rank loss
+used.
 
-    python benchmarks/nerf_reconstruction.py --source env --scenes 2 --budget 30
-    python benchmarks/nerf_reconstruction.py --source synthetic --scenes 2 --budget 30
+    python -m benchmarks.nerf_reconstruction --source env --scenes 2 --budget 30
+    python -m benchmarks.nerf_reconstruction --source synthetic --scenes 2 --budget 30
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
 import json
-import os
-import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.nerf import NerfTrainer, Views, preset
 from rgbgrasp_agent.nerf.pointcloud import (
     backproject,
@@ -42,6 +39,7 @@ from rgbgrasp_agent.nerf.pointcloud import (
     workspace_pixels,
 )
 from rgbgrasp_agent.nerf.views import Box
+from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior
 
 
 class DefaultWorkspace:
@@ -141,9 +139,16 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--rank-weight", type=float, default=None, help="override the rank weight")
     ap.add_argument("--rank-gap", type=float, default=None, help="override rank_min_prior_gap")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "reconstruction.json"))
+    ap.add_argument(
+        "--prior",
+        choices=["learned", "stand-in"],
+        default="learned",
+        help="the rank loss's prior: the shipped network, or the ground-truth stand-in",
+    )
+    ap.add_argument("--out", default=str(RESULTS_DIR / "reconstruction.json"))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    learned = load_shipped_prior() if args.prior == "learned" else None
 
     rows, per_scene = [], []
     for kind in args.kinds.split(","):
@@ -174,7 +179,11 @@ def main() -> None:
                                 cfg, loss=dataclasses.replace(cfg.loss, **over)
                             )
                         box = Box.around(ws, cfg.box_margin_m, cfg.box_below_m)
-                        prior = stand_in_prior(lut, seed) if cfg.loss.rank_weight > 0 else None
+                        prior = None
+                        if cfg.loss.rank_weight > 0 and args.prior == "learned":
+                            prior = learned
+                        elif cfg.loss.rank_weight > 0:
+                            prior = stand_in_prior(lut, seed)
                         t0 = time.perf_counter()
                         tr = NerfTrainer(cfg, box, prior)
                         tr.add_views(views)
@@ -207,7 +216,7 @@ def main() -> None:
                             "steps": float(np.mean([m["steps"] for m in ms])),
                             "chamfer_m": float(np.mean([m["chamfer_m"] for m in ms])),
                             "within_5mm": float(np.mean([m["within_5mm"] for m in ms])),
-                            "prior": "stand-in" if preset(name).loss.rank_weight > 0 else "none",
+                            "prior": args.prior if preset(name).loss.rank_weight > 0 else "none",
                         }
                     )
     ingp = {
@@ -219,35 +228,19 @@ def main() -> None:
         base = ingp.get((r["scene"], r["materials"], r["trajectory"]))
         if base is not None:
             r["depth_rmse_vs_instant_ngp"] = r["depth_rmse_m"] / max(base["depth_rmse_m"], 1e-12)
-    result = {
-        "command": "python " + " ".join(sys.argv),
-        "machine": f"{platform.node()} {platform.processor() or platform.machine()} "
-        f"{os.cpu_count()} cpus, torch {torch.__version__}, {args.threads} threads",
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "rows": rows,
-        "per_scene": per_scene,
-    }
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
-    lines = [
-        f"Command: `{result['command']}`  \nMachine: {result['machine']}  \nDate: {result['date']}",
-        "",
-        "| preset | scene | materials | trajectory | scenes | steps | train s | depth RMSE mm "
-        "| vs iNGP | Chamfer mm | within 5 mm | prior |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['preset']} | {r['scene']} | {r['materials']} | {r['trajectory']} "
-            f"| {r['scenes']} | {r['steps']:.0f} | {r['train_s']:.1f} "
-            f"| {1000 * r['depth_rmse_m']:.1f} "
-            f"| {r.get('depth_rmse_vs_instant_ngp', float('nan')):.2f} "
-            f"| {1000 * r['chamfer_m']:.1f} | "
-            f"{100 * r['within_5mm']:.0f}% | {r['prior']} |"
-        )
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    with open(out.with_name(out.stem + "_scenes.jsonl"), "w") as f:
+        for line in per_scene:
+            f.write(json.dumps(line) + "\n")
+    path = write_results(
+        out.stem,
+        rows,
+        "NeRF presets: depth RMSE, point-cloud accuracy and training time",
+        out.parent,
+        notes=f"torch {torch.__version__}, {args.threads} threads; one line per scene in "
+        f"{out.stem}_scenes.jsonl.",
+    )
+    print(path.with_suffix(".md").read_text())
 
 
 if __name__ == "__main__":

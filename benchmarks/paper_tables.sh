@@ -22,10 +22,13 @@ run() {  # run <dir> <benchmark arguments...>: start the run, or resume it if it
 # Table III-IV shape: every method on the approach trajectory, pile and packed, diffuse and mixed.
 run approach_rgbd --methods rgbd-single rgbd-fused gt-depth \
   --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20
+# NeRF attempts after the first of a round warm-start from the previous one for 100 steps
+# (benchmarks/results/nerf_warm_start.md: a third of the time, depth RMSE within +-20%).
 run approach_nerf --methods rgbgrasp rgbgrasp-no-rank instant-ngp \
-  --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20
+  --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20 \
+  --nerf-warm-start-steps 100
 # Table I-II shape: view ranges for the NeRF methods, mixed materials.
 run view_ranges --methods rgbgrasp instant-ngp --scenes pile packed --materials mixed \
-  --trajectories circular-90 circular-180 circular-360 --rounds 10
+  --trajectories circular-90 circular-180 circular-360 --rounds 10 --nerf-warm-start-steps 100
 
 python -m benchmarks.clutter_removal_report "$RUNS"/*/ --out benchmarks/results --name clutter_removal

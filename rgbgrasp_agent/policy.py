@@ -172,6 +172,14 @@ class GraspingAgent:
         """True for the oracle: `act` needs the environment's `info` (ground-truth depth)."""
         return bool(getattr(self.reconstructor, "uses_ground_truth", False))
 
+    def reset(self) -> None:
+        """Start of a clutter-removal round (call after `env.reset`): parts that carry state
+        from one attempt to the next (a warm-started NeRF) forget it."""
+        for part in (self.reconstructor, self.detector):
+            reset = getattr(part, "reset", None)
+            if callable(reset):
+                reset()
+
     def plan(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:
         """Decide on one observation; `info` is read only by a ground-truth oracle reconstructor
         (and must then hold `gt_depth`), never by any other."""

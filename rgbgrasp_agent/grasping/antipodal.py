@@ -61,8 +61,10 @@ class AntipodalDetectorConfig:
     """Seed of the contact and direction sampling when `detect` gets none."""
     voxel_size: float = 0.003
     """Voxel edge for thinning the cloud; bounds the cost on dense clouds."""
-    crop_margin: float = 0.03
-    """Points this far outside the workspace still count as obstacles (never as contacts)."""
+    crop_margin: float = 0.05
+    """Points this far outside the workspace still count as obstacles (never as contacts): a
+    pile spills over the workspace's edges, and a finger that lands on the spilled part of an
+    object fails the grasp as surely as one inside."""
     table_margin: float = 0.008
     """Points lower than this above the table top are the table (noise included)."""
     table_clearance: float = 0.003
@@ -114,7 +116,7 @@ class AntipodalDetectorConfig:
     """Finger columns with no point at all (not even the table) count as blocked."""
     seen_cell: float = 0.01
     """Cell of the seen-columns grid: holes in the cloud smaller than this are not unseen."""
-    observed_margin: float = 0.015
+    observed_margin: float = 0.045
     """The cloud is taken to cover the workspace grown by this; only columns through that box
     can be unseen (beyond it the cloud was cropped, and nothing is known either way)."""
     min_table_points: int = 200

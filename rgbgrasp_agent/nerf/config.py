@@ -60,11 +60,15 @@ class LossConfig:
     """Weight of the distortion loss on the fine weights."""
     rank_weight: float = 0.0
     """Weight of the depth rank loss (0 disables it and the prior is never called)."""
-    rank_margin_m: float = 1e-4
-    """Margin epsilon of the rank loss in metres of z-depth."""
-    rank_min_prior_gap: float = 0.01
+    rank_margin_m: float = 0.0
+    """Margin epsilon of the rank loss in metres of z-depth. A positive margin also penalises
+    correctly ordered pairs closer than it; with the shipped prior 0 measured best."""
+    rank_min_prior_gap: float = 0.1
     """Pairs whose normalised prior depths (per view, 2nd-98th percentile mapped to [0, 1])
-    differ by less than this are ties and skipped."""
+    differ by less than this are ties and skipped. Only pairs the prior clearly separates are
+    kept: there its order is right 98% of the time, and their true gaps (~2 cm and more) are
+    far above the rendered depth's sampling noise, which would otherwise break ties at
+    random."""
     rank_start_step: int = 0
     """First step at which the rank loss counts."""
     rank_warmup_steps: int = 50
@@ -73,8 +77,10 @@ class LossConfig:
     """Local patches per batch from which rank pairs are drawn."""
     rank_pixels_per_patch: int = 16
     """Pixels per patch (paired up at random: half as many pairs)."""
-    rank_patch_fraction: float = 0.04
-    """Patch edge as a fraction of the image height (local pairs, as in SparseNeRF)."""
+    rank_patch_fraction: float = 0.15
+    """Patch edge as a fraction of the image height (local pairs, as in SparseNeRF; 0.15 of a
+    240-pixel image is 36 pixels, wide enough to pair an object's top with the table beside
+    it)."""
 
 
 @dataclass(frozen=True)
@@ -141,10 +147,11 @@ def _presets() -> dict[str, NerfConfig]:
             )
         ),
         sampler=SamplerConfig(kind="proposal"),
-        # rank weight by measurement on env pile seed 0, approach, 30 s, stand-in prior:
-        # 0.5 -> 51.5 mm depth RMSE, 0.02 -> 22.8 mm (no rank: 22.2 mm); to retune with the
-        # learned prior
-        loss=LossConfig(rank_weight=0.02),
+        # Rank settings by measurement with the shipped prior (env pile seed 0, mixed materials,
+        # approach, 300 steps, 36 s on 2 threads), depth RMSE over workspace pixels: no rank
+        # 14.4 mm; weight 0.05 / prior gap 0.1 / patch 0.15 / margin 0: 8.2 mm; weight 0.2:
+        # 10.9 mm; weight 0.05 with gap 0.03 and patch 0.04: 13.1 mm.
+        loss=LossConfig(rank_weight=0.05),
         solid_table_density=1000.0,
     )
     no_rank = dataclasses.replace(

@@ -166,6 +166,16 @@ class OccupancyGrid:
         self.mask = torch.ones((resolution,) * 3, dtype=torch.bool, device=device)  # until updated
         self.updated = False
 
+    def reset(self) -> None:
+        """Forget what the grid has seen: every cell counts as occupied until the next update.
+
+        A warm start needs this: where the scene changed (an object lifted, its neighbours
+        slid), surfaces appear in cells the old grid marked empty, and a sample in an empty cell
+        is never evaluated, so the field could never learn them."""
+        self.values.zero_()
+        self.mask.fill_(True)
+        self.updated = False
+
     def _cell_index(self, x: torch.Tensor) -> torch.Tensor:
         u = (
             self.box.normalize(x)

@@ -21,7 +21,7 @@ import torch
 from .config import NerfConfig, preset
 from .losses import depth_rank_loss, distortion_loss, interlevel_loss, photometric_loss
 from .model import NerfModel
-from .views import Box, Views, camera_rays, intersect_box
+from .views import Box, Views, camera_rays, ends_on_ground, intersect_box
 
 DepthPrior = Callable[[np.ndarray], np.ndarray]
 """``prior(rgb (H, W, 3) uint8) -> (H, W) float32`` relative depth, larger = farther, any scale."""
@@ -89,7 +89,9 @@ class NerfTrainer:
         box: the NeRF's bounding box (``Box.around(workspace)`` for a tabletop workspace).
         prior: the monocular depth prior; needed when the config's rank weight is > 0.
         init: a model to warm-start from (e.g. the previous reconstruction of the round); it is
-            copied, not changed.
+            copied, not changed. Its occupancy grid (if any) starts over as all-occupied, and the
+            step-dependent schedules (learning rate, proposal annealing, rank ramp) start at
+            step 0 again.
     """
 
     def __init__(
@@ -113,6 +115,8 @@ class NerfTrainer:
         seed = tc.seed
         if init is not None:
             self.model = copy.deepcopy(init).to(self.device)
+            if self.model.occupancy is not None:
+                self.model.occupancy.reset()
         else:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(seed)
@@ -134,6 +138,7 @@ class NerfTrainer:
         self._box_pixels = torch.zeros(
             0, 3, dtype=torch.long, device=self.device
         )  # (M, 3) v,row,col
+        self._ground_pixels = torch.zeros_like(self._box_pixels)  # rays that end on the table
 
     @property
     def num_views(self) -> int:
@@ -174,19 +179,25 @@ class NerfTrainer:
     def _index_box_pixels(self, first: int) -> None:
         """Remember the pixels of views first.. whose rays meet the box: the random rays of a batch
         are drawn from them (a ray that misses the box only shows the background, which is
-        initialised from the views and still trained by the rays that leave the box)."""
+        initialised from the views and still trained by the rays that leave the box). Rank-loss
+        patches are centred on the subset whose rays end on the table inside the box
+        (`ends_on_ground`): elsewhere the true surface may lie beyond the box, the rendered depth
+        cannot follow the prior farther, and the hinge would pull its neighbours nearer instead
+        (measured: the whole scene drifted 5-12 cm towards the cameras)."""
         h, w = self._hw
         vv, uu = torch.meshgrid(
             torch.arange(h, device=self.device), torch.arange(w, device=self.device), indexing="ij"
         )
         vv, uu = vv.reshape(-1), uu.reshape(-1)
-        found = []
+        found, ground = [], []
         for i in range(first, self.num_views):
             o, d = camera_rays(self._poses[i], self._k, uu.float(), vv.float())
             hit = intersect_box(o, d, self.box)[2]
-            idx = torch.stack([torch.full_like(vv[hit], i), vv[hit], uu[hit]], -1)
-            found.append(idx)
+            idx = torch.stack([torch.full_like(vv, i), vv, uu], -1)
+            found.append(idx[hit])
+            ground.append(idx[hit & ends_on_ground(o, d, self.box)])
         self._box_pixels = torch.cat([self._box_pixels, *found], 0)
+        self._ground_pixels = torch.cat([self._ground_pixels, *ground], 0)
 
     def _initialize_background(self) -> None:
         """Fit the background texture to the pixels of the views so far (before training)."""
@@ -207,8 +218,7 @@ class NerfTrainer:
         tc, lc = self.config.trainer, self.config.loss
         h, w = self._hw
         g, dev = self.generator, self.device
-        v_count = self.num_views
-        use_rank = self._prior is not None and lc.rank_weight > 0
+        use_rank = self._prior is not None and lc.rank_weight > 0 and len(self._ground_pixels) > 0
         n_patch = lc.rank_patches * lc.rank_pixels_per_patch if use_rank else 0
         n_rand = max(tc.rays_per_batch - n_patch, 1)
         if len(self._box_pixels) == 0:
@@ -219,9 +229,12 @@ class NerfTrainer:
         view, vv, uu = self._box_pixels[pick].unbind(-1)
         if use_rank:
             size = max(2, int(round(lc.rank_patch_fraction * h)))
-            pv = torch.randint(0, v_count, (lc.rank_patches, 1), generator=g, device=dev)
-            top = torch.randint(0, max(h - size, 1), (lc.rank_patches, 1), generator=g, device=dev)
-            left = torch.randint(0, max(w - size, 1), (lc.rank_patches, 1), generator=g, device=dev)
+            centre = torch.randint(
+                0, len(self._ground_pixels), (lc.rank_patches,), generator=g, device=dev
+            )
+            pv, top, left = self._ground_pixels[centre, :, None].unbind(1)
+            top = (top - size // 2).clamp(0, max(h - size, 0))
+            left = (left - size // 2).clamp(0, max(w - size, 0))
             k = lc.rank_pixels_per_patch
             dv = torch.randint(0, size, (lc.rank_patches, k), generator=g, device=dev)
             du = torch.randint(0, size, (lc.rank_patches, k), generator=g, device=dev)
@@ -283,7 +296,8 @@ class NerfTrainer:
             n = int(b["n_rand"])
             depth = out["depth"][n:].view(lc.rank_patches, -1) / self.box.scale  # box units
             pri = b["prior"].view(lc.rank_patches, -1)
-            ok = hit[n:].view(lc.rank_patches, -1)
+            ok = hit[n:] & ends_on_ground(b["origins"][n:], b["dirs"][n:], self.box)
+            ok = ok.view(lc.rank_patches, -1)
             half = depth.shape[1] // 2
             valid = (ok[:, :half] & ok[:, half : 2 * half]).reshape(-1)
             rank = depth_rank_loss(

@@ -152,6 +152,24 @@ def camera_rays(
     return origins, dirs
 
 
+def ends_on_ground(origins: torch.Tensor, dirs: torch.Tensor, box: Box) -> torch.Tensor:
+    """Bool (N,): the ray meets the ground plane (``box.ground_z``) inside the box's footprint.
+
+    Such a ray must stop inside the box (the table is opaque), so its rendered depth is the real
+    surface's; a ray that leaves through a side sees things beyond the box, which the field cannot
+    hold, and its rendered depth is clamped at the exit. All rays count when the box has no ground.
+    """
+    if box.ground_z is None:
+        return torch.ones(origins.shape[0], dtype=torch.bool, device=origins.device)
+    dz = dirs[:, 2]
+    safe_dz = torch.where(dz.abs() > 1e-9, dz, torch.full_like(dz, -1e-9))
+    t = (box.ground_z - origins[:, 2]) / safe_dz
+    xy = origins[:, :2] + t[:, None] * dirs[:, :2]
+    lo = torch.as_tensor(box.lower[:2], dtype=origins.dtype, device=origins.device)
+    hi = torch.as_tensor(box.upper[:2], dtype=origins.dtype, device=origins.device)
+    return (dz < 0) & (t > 0) & torch.all((xy >= lo) & (xy <= hi), dim=-1)
+
+
 def intersect_box(
     origins: torch.Tensor, dirs: torch.Tensor, box: Box, min_near: float = 1e-3
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -41,9 +41,11 @@ class Bounds:
 class PointCloudConfig:
     """How a reconstruction's raw surface points become the detector's cloud."""
 
-    crop_margin_m: float = 0.02
+    crop_margin_m: float = 0.05
     """Keep points inside the workspace grown by this much (the table top at z = 0 stays in:
-    the detector needs it to reject grasps that collide with the table)."""
+    the detector needs it to reject grasps that collide with the table). Objects of a pile
+    overhang the workspace's edges by up to ~5 cm; the detector takes those points as
+    obstacles only."""
     voxel_size_m: float = 0.002
     """Edge of the thinning voxels; fused views stack points where they overlap."""
     outlier_neighbours: int = 8

@@ -65,12 +65,14 @@ class NerfReconstruction:
     """Voxel, outlier and cap settings of the cloud."""
 
     def point_cloud(self, workspace: Any) -> np.ndarray:
+        bounds = Bounds.of(workspace)
+        margin = self.config.crop_margin_m  # as every method crops (the NeRF box may be smaller)
         points = self.model.point_cloud(
             self.cam2world_cv,
             self.intrinsic_cv,
             self.height,
             self.width,
-            Bounds.of(workspace),
+            Bounds(bounds.lower - margin, bounds.upper + margin),
             stride=self.cloud_stride,
             min_accumulation=self.min_accumulation,
             voxel_size_m=self.config.voxel_size_m,
@@ -102,6 +104,12 @@ class NerfReconstructor:
         steps: training steps per observation (None: the preset's).
         cloud_stride: pixel stride of the depth rendered for the point cloud.
         config_cloud: voxel, outlier and cap settings of the cloud.
+        warm_start_steps: None trains every observation from scratch (the paper). An int
+            warm-starts each observation after the first of a round from the previous
+            reconstruction and trains it this many steps: within a round the scene changes only
+            where an object was lifted. `reset()` (called by `GraspingAgent.reset` at the start
+            of a round) forgets the previous reconstruction; `benchmarks/nerf_warm_start.py`
+            measures it against from-scratch.
     """
 
     uses_ground_truth = False
@@ -114,6 +122,7 @@ class NerfReconstructor:
         steps: int | None = None,
         cloud_stride: int = 4,
         config_cloud: PointCloudConfig | None = None,
+        warm_start_steps: int | None = None,
     ) -> None:
         from rgbgrasp_agent.nerf import preset
 
@@ -127,18 +136,36 @@ class NerfReconstructor:
         self.steps = steps
         self.cloud_stride = cloud_stride
         self.config_cloud = config_cloud or PointCloudConfig()
+        if warm_start_steps is not None and warm_start_steps < 1:
+            raise ValueError(f"warm_start_steps must be None or >= 1, got {warm_start_steps}")
+        self.warm_start_steps = warm_start_steps
+        self._previous: Any = None
+
+    def reset(self) -> None:
+        """Start a new round: the next observation is reconstructed from scratch."""
+        self._previous = None
+
+    def continue_from(self, reconstruction: NerfReconstruction) -> None:
+        """Warm-start the next observation from `reconstruction` (needs `warm_start_steps`)."""
+        if self.warm_start_steps is None:
+            raise ValueError("continue_from needs a reconstructor built with warm_start_steps")
+        self._previous = reconstruction.model
 
     def reconstruct(self, obs: Mapping[str, np.ndarray]) -> NerfReconstruction:
         from rgbgrasp_agent.nerf import Views, fit
 
         poses, k, h, w = check_views(obs)
+        warm = self.warm_start_steps is not None and self._previous is not None
         model = fit(
             Views(np.asarray(obs["rgb"]), poses, k),
             self.prior,
             self.nerf_config,
             workspace=self.bounds,
-            steps=self.steps,
+            steps=self.warm_start_steps if warm else self.steps,
+            init=self._previous if warm else None,
         )
+        if self.warm_start_steps is not None:
+            self._previous = model
         return NerfReconstruction(
             model, poses.copy(), k.copy(), h, w, self.cloud_stride, config=self.config_cloud
         )

@@ -13,7 +13,7 @@ from rgbgrasp_agent.nerf import NerfTrainer, Views, fit, preset
 from rgbgrasp_agent.nerf.config import PRESETS
 from rgbgrasp_agent.nerf.encodings import HashGridConfig
 from rgbgrasp_agent.nerf.pointcloud import workspace_pixels
-from rgbgrasp_agent.nerf.views import Box
+from rgbgrasp_agent.nerf.views import Box, ends_on_ground
 
 
 def _small(name: str, rays: int = 512, **trainer) -> object:
@@ -113,6 +113,21 @@ def test_rank_loss_runs_with_a_prior_and_needs_one(plane_scene_views, workspace)
         bad.add_views(views)
 
 
+def test_rank_pairs_only_use_rays_that_end_on_the_table(plane_scene_views, workspace):
+    """Rays leaving the box through a side cannot render the depth beyond it; pairing them made
+    the rank hinge drag the whole scene towards the cameras, so the patches avoid them."""
+    views, depth = plane_scene_views
+    box = Box.around(workspace)
+    tr = NerfTrainer(_small("rgbgrasp"), box, prior=lambda rgb: np.ones(rgb.shape[:2], np.float32))
+    tr.add_views(views)
+    assert 0 < len(tr._ground_pixels) < len(tr._box_pixels)
+    batch = tr._sample_batch()
+    n = int(batch["n_rand"])
+    on_ground = ends_on_ground(batch["origins"][n:], batch["dirs"][n:], box)
+    # patches are centred on ground pixels; only their rims may spill over the box's edge
+    assert on_ground.float().mean() > 0.8
+
+
 def test_online_training_and_warm_start(plane_scene_views, workspace):
     views, _ = plane_scene_views
     box = Box.around(workspace)
@@ -128,6 +143,27 @@ def test_online_training_and_warm_start(plane_scene_views, workspace):
     torch.testing.assert_close(warm.model.field.encoding.table, tr.model.field.encoding.table)
     warm.train(1)
     assert not torch.equal(warm.model.field.encoding.table, tr.model.field.encoding.table)
+
+
+def test_warm_start_forgets_the_occupancy_grid(plane_scene_views, workspace):
+    """Where the scene changed, the old grid may call a new surface's cells empty; a warm start
+    starts with every cell occupied so the field can learn them."""
+    views, _ = plane_scene_views
+    box = Box.around(workspace)
+    cfg = _small("instant-ngp", rays=128)
+    cfg = dataclasses.replace(
+        cfg,
+        sampler=dataclasses.replace(
+            cfg.sampler, occupancy_warmup_steps=1, occupancy_update_every=1, occupancy_resolution=8
+        ),
+    )
+    tr = NerfTrainer(cfg, box)
+    tr.add_views(views)
+    tr.train(3)
+    assert tr.model.occupancy.updated and not tr.model.occupancy.mask.all()
+    warm = NerfTrainer(cfg, box, init=tr.model)
+    assert not warm.model.occupancy.updated and warm.model.occupancy.mask.all()
+    assert not tr.model.occupancy.mask.all()  # the previous model is left as it was
 
 
 def test_nan_in_training_is_a_clear_error(plane_scene_views, workspace):

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from rgbgrasp_agent.nerf.views import Box, Views, camera_rays, intersect_box, look_at_cv
+from rgbgrasp_agent.nerf.views import (
+    Box,
+    Views,
+    camera_rays,
+    ends_on_ground,
+    intersect_box,
+    look_at_cv,
+)
 
 
 def _k():
@@ -65,3 +72,19 @@ def test_box_around_workspace_contains_table_and_intersects_rays(workspace):
     assert hit.tolist() == [True, False]
     assert near[0].item() == pytest.approx(1.0 - 0.33, abs=1e-6)
     assert far[0].item() == pytest.approx(1.02, abs=1e-6)
+
+
+def test_only_rays_that_reach_the_table_inside_the_box_end_on_ground(workspace):
+    box = Box.around(workspace, margin=0.03, below=0.02)
+    o = torch.tensor([[0.45, 0.0, 0.6]] * 4)
+    d = torch.tensor(
+        [
+            [0.0, 0.0, -1.0],  # straight down onto the table inside the box
+            [0.2, 0.1, -1.0],  # slanted, still lands inside the footprint
+            [1.0, 0.0, -0.5],  # leaves through a side wall, lands on the table outside
+            [0.0, 0.0, 1.0],  # points up
+        ]
+    )
+    assert ends_on_ground(o, d, box).tolist() == [True, True, False, False]
+    no_ground = Box(box.lower, box.upper)
+    assert ends_on_ground(o, d, no_ground).all()

@@ -56,7 +56,8 @@ def test_fused_sensor_depth_backprojects_onto_the_table_inside_the_workspace():
     cloud = make_reconstructor("rgbd-fused").reconstruct(obs).point_cloud(WORKSPACE)
     assert len(cloud) > 1000
     np.testing.assert_allclose(cloud[:, 2], 0.0, atol=1e-9)
-    lower, upper = np.array(WORKSPACE[0]) - 0.02, np.array(WORKSPACE[1]) + 0.02
+    margin = PointCloudConfig().crop_margin_m
+    lower, upper = np.array(WORKSPACE[0]) - margin, np.array(WORKSPACE[1]) + margin
     assert np.all(cloud >= lower) and np.all(cloud <= upper)
     # 2 mm voxels: no two points closer than a voxel's diagonal apart in the same voxel.
     keys = np.floor(cloud / 0.002).astype(int)

@@ -1,0 +1,61 @@
+"""The NeRF reconstructor: from scratch per observation, or warm-started within a round."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from rgbgrasp_agent.grasping import make_detector
+from rgbgrasp_agent.nerf import preset, synthetic
+from rgbgrasp_agent.nerf.encodings import HashGridConfig
+from rgbgrasp_agent.policy import GraspingAgent
+from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
+
+WORKSPACE = ((0.30, -0.15, 0.0), (0.60, 0.15, 0.30))
+
+
+@pytest.fixture(scope="module")
+def obs():
+    torch.set_num_threads(min(2, torch.get_num_threads()))
+    h, w = 24, 32
+    k = synthetic.intrinsics(w, h, fov_y_deg=52)
+    poses = synthetic.circle(np.array([0.45, 0.0, 0.0]), 4, 360, radius=0.2, height=0.6)
+    views, _ = synthetic.render_views(synthetic.Scene(), poses, k, h, w)
+    return {"rgb": views.rgb, "cam2world_cv": views.cam2world_cv, "intrinsic_cv": k}
+
+
+def _tiny_config():
+    cfg = preset("rgbgrasp-no-rank")
+    grid = HashGridConfig(num_levels=4, log2_hashmap_size=12, base_resolution=8, max_resolution=32)
+    return dataclasses.replace(
+        cfg,
+        field=dataclasses.replace(cfg.field, grid=grid),
+        trainer=dataclasses.replace(cfg.trainer, rays_per_batch=64),
+    )
+
+
+def test_warm_start_continues_the_rounds_previous_nerf_until_reset(obs):
+    rec = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, warm_start_steps=1)
+    first = rec.reconstruct(obs).model
+    second = rec.reconstruct(obs).model
+    assert len(first.history) == 3 and len(second.history) == 1
+    # the second started from the first: one step away from it, not from a fresh init
+    fresh = NerfReconstructor(_tiny_config(), WORKSPACE, steps=1).reconstruct(obs).model
+    table = first.field.encoding.table
+    assert (second.field.encoding.table - table).abs().mean() < (
+        fresh.field.encoding.table - table
+    ).abs().mean()
+    agent = GraspingAgent(rec, make_detector("antipodal"), WORKSPACE)
+    agent.reset()  # a new round: from scratch again
+    assert len(rec.reconstruct(obs).model.history) == 3
+
+
+def test_from_scratch_by_default_and_bad_warm_steps_are_rejected(obs):
+    rec = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2)
+    rec.reconstruct(obs)
+    assert len(rec.reconstruct(obs).model.history) == 2
+    with pytest.raises(ValueError, match="warm_start_steps"):
+        NerfReconstructor(_tiny_config(), WORKSPACE, warm_start_steps=0)
