@@ -5,7 +5,9 @@ views with the same wall-clock budget and reports, per preset: training time, de
 workspace pixels of the training views (rendered at a pixel stride, against ground-truth z-depth),
 Chamfer distance and the share of ground-truth surface points with a reconstructed point within
 5 mm. Rows go to ``benchmarks/results/reconstruction.json`` (shared results shape) and a Markdown
-table beside it.
+table beside it. With ``--arm-speed`` the views arrive one at a time while the arm moves and
+training runs in between (the paper's incremental setting); ``after_last_view_s`` is the time
+from the last view's arrival to the finished reconstruction, what a robot waits for.
 
 The depth prior of the rank loss is the shipped network (`--prior learned`, the default), or a
 STAND-IN built from ground truth (`--prior stand-in`, for studying the loss apart from the
@@ -16,6 +18,7 @@ used.
 
     python -m benchmarks.nerf_reconstruction --source env --scenes 2 --budget 30
     python -m benchmarks.nerf_reconstruction --source synthetic --scenes 2 --budget 30
+    python -m benchmarks.nerf_reconstruction --budget 1000 --max-steps 300 --arm-speed 0.1
 """
 
 from __future__ import annotations
@@ -96,6 +99,25 @@ def env_scene(env_id: str, seed: int, trajectory: str, materials: str, size: tup
     return Views.from_obs(obs), np.asarray(info["gt_depth"]), ws
 
 
+def train_online(trainer: NerfTrainer, views: Views, max_steps: int, arm_speed: float) -> float:
+    """Feed the views one at a time as the arm would deliver them, training in between, and
+    return the `time.perf_counter()` at which the last view arrived.
+
+    Between views i and i + 1 the camera travels |c_i+1 - c_i| metres at `arm_speed` m/s, and
+    the trainer trains for that long (at most `max_steps` steps in all). `arm_speed` 0 gives all
+    views at once (offline training)."""
+    if arm_speed <= 0:
+        trainer.add_views(views)
+        return time.perf_counter()
+    centres = views.cam2world_cv[:, :3, 3]
+    for i in range(views.num_views):
+        trainer.add_views(views.subset(i))
+        if i + 1 < views.num_views and trainer.step < max_steps:
+            travel_s = float(np.linalg.norm(centres[i + 1] - centres[i])) / arm_speed
+            trainer.train(max_steps - trainer.step, time_budget_s=travel_s)
+    return time.perf_counter()
+
+
 def evaluate(model, views: Views, depth: np.ndarray, workspace, stride: int) -> dict:
     errs, masks, gt_pts = [], [], []
     for i in range(views.num_views):
@@ -137,6 +159,13 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--stride", type=int, default=4, help="pixel stride of the evaluation renders")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--arm-speed",
+        type=float,
+        default=0.0,
+        help="camera speed along the trajectory (m/s): views arrive one at a time and training "
+        "runs while the arm moves (the paper's incremental setting); 0: all views at once",
+    )
     ap.add_argument("--rank-weight", type=float, default=None, help="override the rank weight")
     ap.add_argument("--rank-gap", type=float, default=None, help="override rank_min_prior_gap")
     ap.add_argument(
@@ -186,11 +215,15 @@ def main() -> None:
                             prior = stand_in_prior(lut, seed)
                         t0 = time.perf_counter()
                         tr = NerfTrainer(cfg, box, prior)
-                        tr.add_views(views)
-                        tr.train(args.max_steps)
-                        train_s = time.perf_counter() - t0
+                        last_view_at = train_online(tr, views, args.max_steps, args.arm_speed)
+                        left_s = args.budget - (time.perf_counter() - t0)
+                        if left_s > 0 and tr.step < args.max_steps:
+                            tr.train(args.max_steps - tr.step, time_budget_s=left_s)
+                        end = time.perf_counter()
                         m = evaluate(tr.model, views, depth, ws, args.stride)
-                        m.update(train_s=train_s, steps=tr.step)
+                        m.update(
+                            train_s=end - t0, after_last_view_s=end - last_view_at, steps=tr.step
+                        )
                         acc[name].append(m)
                         line = {
                             "preset": name,
@@ -213,6 +246,10 @@ def main() -> None:
                             "source": args.source,
                             "depth_rmse_m": float(np.mean([m["depth_rmse_m"] for m in ms])),
                             "train_s": float(np.mean([m["train_s"] for m in ms])),
+                            "after_last_view_s": float(
+                                np.mean([m["after_last_view_s"] for m in ms])
+                            ),
+                            "arm_speed_m_s": args.arm_speed,
                             "steps": float(np.mean([m["steps"] for m in ms])),
                             "chamfer_m": float(np.mean([m["chamfer_m"] for m in ms])),
                             "within_5mm": float(np.mean([m["within_5mm"] for m in ms])),

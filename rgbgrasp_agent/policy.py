@@ -26,9 +26,15 @@ for this project's simulator that is `SIMULATED_PANDA_HAND`)::
     agent = make_agent("rgbd-fused", env.unwrapped.workspace,
                        detector=make_detector("antipodal", hand=SIMULATED_PANDA_HAND))
     obs, info = env.reset(seed=0)
+    agent.reset()          # a new round (a warm-started NeRF forgets the last one)
     terminated = False
     while not terminated:
         obs, reward, terminated, truncated, info = env.step(agent.act(obs))
+
+The NeRF methods train from scratch on every observation, as the paper does; with
+`reconstructor_options={"warm_start_steps": 100}` each attempt after the first of a round
+continues from the previous NeRF for 100 steps instead (a third of the time at about the same
+depth error, `benchmarks/results/nerf_warm_start.md`).
 
 Plugging in your own parts: a detector is anything with `detect(points, workspace) -> [Grasp]`
 (see `rgbgrasp_agent.grasping`), a reconstructor anything with `uses_ground_truth = False` and
