@@ -4,6 +4,7 @@ equal a hand computation on a fixture log."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -230,3 +231,19 @@ def test_ray_backend_gives_the_serial_records(reference_run: Path, tmp_path: Pat
         ray.shutdown()
     for name in ("attempts", "rounds"):
         assert _records(run_dir, name) == _records(reference_run, name)
+
+
+def test_smoke_run_of_the_nerf_methods_with_warm_start(tmp_path: Path):
+    config = dataclasses.replace(
+        TINY,
+        methods=("rgbgrasp", "rgbgrasp-no-rank", "instant-ngp"),
+        nerf_steps=2,
+        nerf_warm_start_steps=1,
+    )
+    assert run_benchmark(config, tmp_path) == 0
+    rounds = read_jsonl(tmp_path / "rounds.jsonl")
+    assert sorted(r["method"] for r in rounds) == sorted(config.methods)
+    attempts = read_jsonl(tmp_path / "attempts.jsonl")
+    assert {a["method"] for a in attempts} == set(config.methods)
+    assert all(a["depth_rmse_m"] is not None and a["depth_rmse_m"] > 0 for a in attempts)
+    assert json.loads((tmp_path / "config.json").read_text())["nerf_warm_start_steps"] == 1
