@@ -2,8 +2,9 @@
 
 How it works, in the world frame (metres):
 
-1. Crop the cloud to the workspace, split off the table (points within `table_margin` of the
-   workspace's lower z; the table is then a plane), thin it to voxels and drop floaters.
+1. Crop the cloud to the workspace, split off the table (points in a layer above the
+   workspace's lower z as thick as the table points' noise, `table_layer`; the table is then a
+   plane the hand stays above), thin it to voxels and drop floaters.
 2. Estimate normals by PCA (unless given).
 3. Approach directions come from a fixed set: straight down and rings tilted from it (the
    top-down cone). For every direction, render the object points into an orthographic
@@ -66,9 +67,16 @@ class AntipodalDetectorConfig:
     pile spills over the workspace's edges, and a finger that lands on the spilled part of an
     object fails the grasp as surely as one inside."""
     table_margin: float = 0.008
-    """Points lower than this above the table top are the table (noise included)."""
+    """At most this thick a layer above the table top counts as table (a noisy cloud's table
+    points scatter this far); see `table_margin_min`."""
+    table_margin_min: float = 0.002
+    """At least this thick a layer counts as table. Between the two, the layer is the table
+    points' own spread (4 robust standard deviations above this minimum): an object's lowest
+    part inside the layer is invisible to the collision checks, so the layer is kept as thin as
+    the cloud allows and the hand never goes into it."""
     table_clearance: float = 0.003
-    """Lowest allowed height of any hand corner above the table top."""
+    """Lowest allowed height of any hand corner above the table top (and never lower than the
+    table layer)."""
     outlier_radius: float = 0.01
     """Radius of the floater test."""
     outlier_min_neighbors: int = 4
@@ -143,6 +151,20 @@ class AntipodalDetectorConfig:
     layout), +x keeps the last wrist joint near the middle of its range."""
     batch_size: int = 4096
     """Candidates evaluated per vectorised batch (bounds memory)."""
+
+
+def table_layer(heights: np.ndarray, thinnest: float, thickest: float) -> float:
+    """Thickness (m) of the layer above the table top that counts as table.
+
+    `heights` are the cloud's heights above the table top (m). The table points' noise is
+    estimated from those within `thickest` of the top (median absolute height, scaled to a
+    standard deviation); the layer is 4 of those above `thinnest`, at most `thickest`. A cloud
+    with too few points near the table gets the thickest layer."""
+    near = np.abs(heights[np.abs(heights) < thickest])
+    if len(near) < 50:
+        return thickest
+    sigma = 1.4826 * float(np.median(near))
+    return float(np.clip(thinnest + 4.0 * sigma, thinnest, thickest))
 
 
 def candidate_depths(hand: HandGeometry, count: int = 5, margin: float = 0.006) -> np.ndarray:
@@ -322,7 +344,9 @@ class AntipodalGraspDetector:
         near = np.all(
             (points >= lower - cfg.crop_margin) & (points <= upper + cfg.crop_margin), axis=1
         )
-        above = points[:, 2] > table_z + cfg.table_margin
+        layer = table_layer(points[near, 2] - table_z, cfg.table_margin_min, cfg.table_margin)
+        above = points[:, 2] > table_z + layer
+        floor_z = table_z + max(cfg.table_clearance, layer)  # lowest any part of the hand goes
         keep = near & above
         obj = points[keep]
         obj_normals = normals[keep] if normals is not None else None
@@ -367,7 +391,7 @@ class AntipodalGraspDetector:
         self.last_counts = {"rays": len(ci)}
         results = [
             self._evaluate(
-                obj[ci[s]], di[s], closing[s], maps, tree, normals_of, table_z, judge_unseen
+                obj[ci[s]], di[s], closing[s], maps, tree, normals_of, floor_z, judge_unseen
             )
             for s in _batches(len(ci), cfg.batch_size)
         ]
@@ -479,13 +503,14 @@ class AntipodalGraspDetector:
         maps: _FrontDepthMaps,
         tree: cKDTree,
         normals_of: _LazyNormals,
-        table_z: float,
+        floor_z: float,
         judge_unseen: bool,
     ) -> dict[str, np.ndarray]:
         """Width, collision checks and score of a batch of rays at every TCP depth.
 
-        Only the candidates that pass every check are returned. With `judge_unseen`, finger
-        columns where the cloud shows nothing are blocked.
+        Only the candidates that pass every check are returned; no corner of the hand goes
+        below `floor_z` (m, world). With `judge_unseen`, finger columns where the cloud shows
+        nothing are blocked.
         """
         cfg = self.config
         hand = cfg.hand
@@ -525,7 +550,7 @@ class AntipodalGraspDetector:
         depths = candidate_depths(hand) if cfg.depths is None else np.asarray(cfg.depths, float)
         # Besides the fixed depths, the deepest the table allows: fingertips just above it.
         # Low objects fit in the pads only there, between two fixed depths.
-        tips_low = table_z + cfg.table_clearance + 0.002
+        tips_low = floor_z + 0.002
         deepest = (tips_low - contact[:, 2]) / np.minimum(z[:, 2], -1e-6) - hand.tip_z
         deepest = np.clip(deepest, depths.min(), depths.max())
         offsets = np.concatenate([np.tile(depths, (len(contact), 1)), deepest[:, None]], axis=1)
@@ -614,7 +639,7 @@ class AntipodalGraspDetector:
         c["position"] = c["tcp"] + c["shift"][:, None] * c["y"]
 
         # The table: every corner of the fingers and the casing stays above it.
-        c = _select(c, self._corner_heights(c).min(axis=1) >= table_z + cfg.table_clearance)
+        c = _select(c, self._corner_heights(c).min(axis=1) >= floor_z)
         self._count("above table", c["tcp"])
 
         # The casing's footprint, on the pooled maps: nothing in front of its face. Samples are

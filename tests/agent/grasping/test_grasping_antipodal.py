@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rgbgrasp_agent.grasping import PANDA_HAND, make_detector
+from rgbgrasp_agent.grasping.antipodal import table_layer
 from rgbgrasp_agent.grasping.collision import hand_below_table, in_collision
 from rgbgrasp_agent.grasping.synthetic import Primitive, sample_scene
 
@@ -93,12 +94,12 @@ def test_nothing_graspable_gives_no_grasp(detector, workspace, shapes, noise):
     assert detector.detect(cloud, workspace) == []
 
 
-def _walled_box(gap: float, seed: int) -> np.ndarray:
-    """A 4 x 10 x 5 cm box between two 10 cm wide, 6 cm tall walls `gap` metres from its faces."""
+def _walled_box(gap: float, seed: int, wall_height: float = 0.06) -> np.ndarray:
+    """A 4 x 10 x 5 cm box between two 10 cm wide walls `gap` metres from its faces."""
     small = Primitive("box", (0.04, 0.10, 0.05), tuple(CENTRE), YAW)
     offset = 0.02 + gap + 0.05
     walls = [
-        Primitive("box", (0.10, 0.16, 0.06), tuple(CENTRE + s * offset * NARROW[:2]), YAW)
+        Primitive("box", (0.10, 0.16, wall_height), tuple(CENTRE + s * offset * NARROW[:2]), YAW)
         for s in (-1.0, 1.0)
     ]
     return sample_scene([small, *walls], 40000, np.random.default_rng(seed))
@@ -121,6 +122,31 @@ def test_candidates_in_collision_are_rejected(detector, workspace, gap):
     obstacles = cloud[cloud[:, 2] > 0.005]
     for g in grasps:
         assert not in_collision(obstacles, g, table_z=0.0, sweep=0.10, margin=-0.001)
+
+
+def test_low_obstacles_near_the_table_block_the_fingertips(detector, workspace):
+    """6 mm tall slabs in the 1 cm gaps (the foot of a neighbour lying on the table): an exact
+    cloud's table layer is thinner than them, so they block the fingers like walls do."""
+    cloud = _walled_box(0.01, seed=8, wall_height=0.006)
+    grasps = detector.detect(cloud, workspace)
+    obstacles = cloud[cloud[:, 2] > 0.001]
+    for g in grasps:
+        assert not in_collision(obstacles, g, table_z=0.0, sweep=0.10, margin=-0.001)
+
+
+@pytest.mark.parametrize(
+    ("noise", "expected"),
+    [(0.0, 0.002), (0.0005, (0.003, 0.006)), (0.004, 0.008)],
+)
+def test_table_layer_follows_the_table_points_noise(noise, expected):
+    rng = np.random.default_rng(0)
+    heights = rng.normal(0.0, noise, 5000) if noise else np.zeros(5000)
+    layer = table_layer(heights, 0.002, 0.008)
+    if isinstance(expected, tuple):
+        assert expected[0] < layer < expected[1]
+    else:
+        assert layer == pytest.approx(expected)
+    assert table_layer(heights[:10], 0.002, 0.008) == 0.008  # too few points: the thickest
 
 
 def test_the_same_box_is_grasped_when_the_fingers_fit(detector, workspace):
