@@ -21,12 +21,15 @@ from .views import Box
 
 
 class _TruncExp(torch.autograd.Function):
-    """exp with its gradient clamped at exp(15), so large pre-activations cannot blow up."""
+    """exp with its value and gradient capped at exp(15), so large pre-activations cannot blow
+    up. The cap matters: an occupancy grid that culls most samples of a ray once drove raw
+    densities past 88, exp overflowed to inf, and inf - inf in the transmittance made the
+    loss NaN; exp(15) per normalised unit is already opaque over a micrometre."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
         ctx.save_for_backward(x)
-        return torch.exp(x)
+        return torch.exp(x.clamp(max=15.0))
 
     @staticmethod
     def backward(ctx, g: torch.Tensor) -> torch.Tensor:

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from rgbgrasp_agent.nerf import synthetic
+from rgbgrasp_agent.nerf.fields import trunc_exp
 from rgbgrasp_agent.nerf.pointcloud import workspace_pixels
 from rgbgrasp_agent.nerf.renderers import (
     compute_weights,
@@ -62,3 +63,15 @@ def test_depth_of_a_synthetic_plane_is_its_z_depth(workspace):
 def test_depth_of_an_empty_ray_is_its_far_end():
     bins = torch.linspace(0.2, 0.8, 9).view(1, -1)
     assert render_depth(torch.zeros(1, 8), bins).item() == pytest.approx(0.8)
+
+
+def test_huge_raw_densities_stay_finite_through_rendering():
+    """exp of a raw density past 88 overflows float32; the capped activation keeps the
+    weights (and so the loss) finite, and the gradient still flows."""
+    raw = torch.tensor([[0.0, 50.0, 100.0, 200.0]], requires_grad=True)
+    sigma = trunc_exp(raw)
+    assert torch.isfinite(sigma).all()
+    weights = compute_weights(sigma, torch.full_like(sigma, 0.01))
+    assert torch.isfinite(weights).all() and float(weights.sum()) == pytest.approx(1.0, abs=1e-3)
+    weights.sum().backward()
+    assert torch.isfinite(raw.grad).all()
