@@ -160,7 +160,16 @@ def _presets() -> dict[str, NerfConfig]:
     ingp = dataclasses.replace(
         rgbgrasp,
         name="instant-ngp",
-        sampler=SamplerConfig(kind="occupancy", proposal_fields=(), num_proposal_samples=()),
+        # The grid culls from step 128 at opacity 0.001 (env pile seed 0, mixed, 300 steps): culling
+        # from step 64 at 0.005 removed surfaces the field had not yet made dense, and the depth
+        # RMSE ended at 268 mm instead of 37 mm.
+        sampler=SamplerConfig(
+            kind="occupancy",
+            proposal_fields=(),
+            num_proposal_samples=(),
+            occupancy_warmup_steps=128,
+            occupancy_alpha_threshold=0.001,
+        ),
         loss=LossConfig(rank_weight=0.0, interlevel_weight=0.0, distortion_weight=0.0),
     )
     return {c.name: c for c in (rgbgrasp, no_rank, ingp)}
