@@ -70,10 +70,15 @@ def clean_point_cloud(points: np.ndarray, workspace: Any, config: PointCloudConf
     pts, _ = voxel_downsample(pts, config.voxel_size_m)
     if config.outlier_neighbours > 0:
         pts = remove_outliers(pts, config.outlier_neighbours, config.outlier_std)
-    if len(pts) > config.max_points:
-        rng = np.random.default_rng(config.seed)
-        pts = pts[np.sort(rng.choice(len(pts), config.max_points, replace=False))]
-    return pts
+    return cap_points(pts, config)
+
+
+def cap_points(points: np.ndarray, config: PointCloudConfig) -> np.ndarray:
+    """At most `config.max_points` of `points`: a seeded random subset, in the original order."""
+    if len(points) <= config.max_points:
+        return points
+    rng = np.random.default_rng(config.seed)
+    return points[np.sort(rng.choice(len(points), config.max_points, replace=False))]
 
 
 def fuse_depth_maps(

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rgbgrasp_agent.reconstruction.base import Bounds, PointCloudConfig, check_views
+from rgbgrasp_agent.reconstruction.base import Bounds, PointCloudConfig, cap_points, check_views
 
 
 def shipped_prior_path() -> Any:
@@ -79,10 +79,7 @@ class NerfReconstruction:
             outlier_neighbours=self.config.outlier_neighbours,
             outlier_std=self.config.outlier_std,
         ).astype(np.float64)
-        if len(points) > self.config.max_points:
-            rng = np.random.default_rng(self.config.seed)
-            points = points[np.sort(rng.choice(len(points), self.config.max_points, False))]
-        return points
+        return cap_points(points, self.config)
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
         return {
