@@ -29,12 +29,15 @@ class SamplerConfig:
     kind: Literal["proposal", "occupancy", "uniform"] = "proposal"
     """``proposal``: proposal network sampler; ``occupancy``: uniform samples pruned by an
     occupancy grid; ``uniform``: plain stratified samples."""
-    num_proposal_samples: tuple[int, ...] = (48,)
+    num_proposal_samples: tuple[int, ...] = (32,)
     """Samples per ray of each proposal stage (one entry per proposal field)."""
     proposal_fields: tuple[ProposalFieldConfig, ...] = (ProposalFieldConfig(),)
     """One config per proposal stage."""
-    num_nerf_samples: int = 24
-    """Samples per ray for the fine field after the proposal stages."""
+    num_nerf_samples: int = 16
+    """Samples per ray for the fine field after the proposal stages. With 32 proposal samples,
+    measured on the env's approach views (4 scenes, 300 steps, 2 threads): 6.8 mm mean depth
+    RMSE in 25 s, against 8.3 mm in 33 s with 48 + 24 and 7.7 mm in 20 s with 24 + 12; the
+    box is mostly empty and the scene's surfaces are few, so fewer samples lose little."""
     proposal_anneal_steps: int = 100
     """Steps over which the exponent on the proposal weights ramps from 0.2 to 1 (early on the
     proposals are flattened so the fine field sees the whole ray)."""

@@ -125,8 +125,12 @@ class NerfTrainer:
         self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
         grids = [p for n, p in self.model.named_parameters() if n.endswith("encoding.table")]
         others = [p for n, p in self.model.named_parameters() if not n.endswith("encoding.table")]
+        # fused: one pass over the multi-million-entry tables instead of one per Adam operation
+        # (measured 4 ms against 17 ms per step on 2 threads; it was 17% of a step)
         self.optimizer = torch.optim.Adam(
-            [{"params": grids, "eps": 1e-15}, {"params": others, "eps": 1e-15}], lr=tc.lr
+            [{"params": grids, "eps": 1e-15}, {"params": others, "eps": 1e-15}],
+            lr=tc.lr,
+            fused=True,
         )
         self.step = 0
         self.history: list[StepLog] = []

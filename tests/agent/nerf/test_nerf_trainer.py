@@ -48,7 +48,10 @@ def test_presets_exist_and_differ():
 def test_short_fit_lowers_photometric_loss_and_depth_error(plane_scene_views, workspace):
     views, depth = plane_scene_views
     box = Box.around(workspace)
-    tr = NerfTrainer(_small("rgbgrasp-no-rank", rays=256), box)
+    # without the solid-table backstop the field itself must learn the plane (with it, the
+    # untrained model already renders the table top right)
+    cfg = dataclasses.replace(_small("rgbgrasp-no-rank", rays=256), solid_table_density=0.0)
+    tr = NerfTrainer(cfg, box)
     tr.add_views(views)
     before = _depth_error(tr.model, views, depth, workspace)
     logs = tr.train(60)
