@@ -2,7 +2,8 @@
 
 For N seeded scenes per (scene kind, materials, trajectory) it trains every preset on the same
 views with the same wall-clock budget and reports, per preset: training time, depth RMSE (m) over
-workspace pixels of the training views (rendered at a pixel stride, against ground-truth z-depth),
+workspace pixels of the training views (rendered at a pixel stride, against ground-truth z-depth;
+the median depth of each ray by default, as the agent's cloud uses it: `--depth-estimate`),
 Chamfer distance and the share of ground-truth surface points with a reconstructed point within
 5 mm. Rows go to ``benchmarks/results/reconstruction.json`` (shared results shape) and a Markdown
 table beside it. With ``--arm-speed`` the views arrive one at a time while the arm moves and
@@ -42,7 +43,11 @@ from rgbgrasp_agent.nerf.pointcloud import (
     workspace_pixels,
 )
 from rgbgrasp_agent.nerf.views import Box
+from rgbgrasp_agent.reconstruction.base import Bounds
 from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior
+
+CROP_TOLERANCE_M = 0.005
+"""Growth of the workspace when the clouds are compared (see `evaluate`)."""
 
 
 class DefaultWorkspace:
@@ -118,22 +123,38 @@ def train_online(trainer: NerfTrainer, views: Views, max_steps: int, arm_speed: 
     return time.perf_counter()
 
 
-def evaluate(model, views: Views, depth: np.ndarray, workspace, stride: int) -> dict:
+def evaluate(
+    model, views: Views, depth: np.ndarray, workspace, stride: int, estimate: str = "median"
+) -> dict:
+    """Depth RMSE over workspace pixels and the cloud's Chamfer / within-5 mm against the
+    ground-truth surface points, both from the `estimate` depth of the rays (as the agent's
+    `NerfReconstruction` uses it). Both clouds are cropped to the workspace grown by
+    `CROP_TOLERANCE_M`: the rendered table top lies a fraction of a millimetre below z = 0, and an
+    exact crop would throw the table away."""
     errs, masks, gt_pts = [], [], []
     for i in range(views.num_views):
         pose = views.cam2world_cv[i]
         out = model.render_image(pose, views.intrinsic_cv, views.height, views.width, stride)
+        pred = out["depth"] if estimate == "expected" else out["median_depth"]
         gt = depth[i][::stride, ::stride]
         m = workspace_pixels(gt, pose, views.intrinsic_cv, workspace, stride)
-        errs.append(np.where(m, out["depth"] - gt, 0.0))
+        errs.append(np.where(m, pred - gt, 0.0))
         masks.append(m)
         gt_pts.append(backproject(np.where(m, gt, 0), pose, views.intrinsic_cv, stride))
     err = np.stack(errs)
     mask = np.stack(masks)
+    grown = Bounds.of(workspace)
+    grown = Bounds(grown.lower - CROP_TOLERANCE_M, grown.upper + CROP_TOLERANCE_M)
     cloud = model.point_cloud(
-        views.cam2world_cv, views.intrinsic_cv, views.height, views.width, workspace, stride=stride
+        views.cam2world_cv,
+        views.intrinsic_cv,
+        views.height,
+        views.width,
+        grown,
+        stride=stride,
+        depth_estimate=estimate,
     )
-    gt_cloud = voxel_downsample(crop(np.concatenate(gt_pts), workspace), 0.002)
+    gt_cloud = voxel_downsample(crop(np.concatenate(gt_pts), grown), 0.002)
     pc = chamfer(cloud, gt_cloud)
     rmse = float(np.sqrt(np.mean(err[mask] ** 2)))
     return {"depth_rmse_m": rmse, "points": int(len(cloud)), **pc}
@@ -159,6 +180,12 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--stride", type=int, default=4, help="pixel stride of the evaluation renders")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--depth-estimate",
+        choices=["median", "expected"],
+        default="median",
+        help="the rays' depth that RMSE and cloud measure (the agent's cloud uses the median)",
+    )
     ap.add_argument(
         "--arm-speed",
         type=float,
@@ -220,7 +247,7 @@ def main() -> None:
                         if left_s > 0 and tr.step < args.max_steps:
                             tr.train(args.max_steps - tr.step, time_budget_s=left_s)
                         end = time.perf_counter()
-                        m = evaluate(tr.model, views, depth, ws, args.stride)
+                        m = evaluate(tr.model, views, depth, ws, args.stride, args.depth_estimate)
                         m.update(
                             train_s=end - t0, after_last_view_s=end - last_view_at, steps=tr.step
                         )
@@ -254,6 +281,7 @@ def main() -> None:
                             "chamfer_m": float(np.mean([m["chamfer_m"] for m in ms])),
                             "within_5mm": float(np.mean([m["within_5mm"] for m in ms])),
                             "prior": args.prior if preset(name).loss.rank_weight > 0 else "none",
+                            "depth_estimate": args.depth_estimate,
                         }
                     )
     ingp = {

@@ -8,13 +8,21 @@ functions in ``losses``. The model holds no training state besides its parameter
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import torch
 from torch import nn
 
 from .config import NerfConfig
 from .fields import BackgroundModel, NerfField, ProposalField
-from .renderers import compute_weights, render_accumulation, render_depth, render_rgb
+from .renderers import (
+    compute_weights,
+    render_accumulation,
+    render_depth,
+    render_median_depth,
+    render_rgb,
+)
 from .samplers import (
     OccupancyGrid,
     ProposalNetworkSampler,
@@ -139,6 +147,7 @@ class NerfModel(nn.Module):
         return {
             "rgb": render_rgb(weights, rgb, background),
             "depth": render_depth(weights, bins),
+            "median_depth": None if training else render_median_depth(weights, bins),
             "accumulation": render_accumulation(weights),
             "weights": weights,
             "bins": bins,
@@ -157,8 +166,9 @@ class NerfModel(nn.Module):
     ) -> dict[str, np.ndarray]:
         """Render the pixels (v, u) = (stride * i, stride * j) of an OpenCV camera.
 
-        Returns ``rgb`` (h, w, 3) float32 in [0, 1], ``depth`` (h, w) float32 z-depth in metres
-        (0 where the ray misses the box) and ``accumulation`` (h, w), with h = ceil(H / stride).
+        Returns ``rgb`` (h, w, 3) float32 in [0, 1], ``depth`` (h, w) float32 expected z-depth in
+        metres (0 where the ray misses the box), ``median_depth`` (h, w) the same for the median
+        (`renderers.render_median_depth`) and ``accumulation`` (h, w), with h = ceil(H / stride).
         """
         dev = self.device
         vs = torch.arange(0, height, stride, device=dev, dtype=torch.float32)
@@ -171,15 +181,18 @@ class NerfModel(nn.Module):
         n = o.shape[0]
         rgb = torch.zeros(n, 3, device=dev)
         depth = torch.zeros(n, device=dev)
+        median = torch.zeros(n, device=dev)
         acc = torch.zeros(n, device=dev)
         idx = hit.nonzero()[:, 0]
         for c in idx.split(chunk):
             out = self.render_rays(o[c], dirs[c], near[c], far[c])
             rgb[c], depth[c], acc[c] = out["rgb"], out["depth"], out["accumulation"]
+            median[c] = out["median_depth"]
         shape = vv.shape
         return {
             "rgb": rgb.view(*shape, 3).cpu().numpy(),
             "depth": depth.view(shape).cpu().numpy(),
+            "median_depth": median.view(shape).cpu().numpy(),
             "accumulation": acc.view(shape).cpu().numpy(),
         }
 
@@ -191,13 +204,16 @@ class NerfModel(nn.Module):
         width: int,
         stride: int = 1,
         min_accumulation: float = 0.5,
+        estimate: Literal["expected", "median"] = "expected",
     ) -> np.ndarray:
-        """Z-depth (h, w) float32 in metres from an OpenCV camera; 0 = invalid (the ray misses the
-        box or its opacity is below `min_accumulation`)."""
+        """Z-depth (h, w) float32 in metres from an OpenCV camera, the `estimate` of each ray's
+        weights; 0 = invalid (the ray misses the box or its opacity is below
+        `min_accumulation`)."""
+        if estimate not in ("expected", "median"):
+            raise ValueError(f"depth estimate must be 'expected' or 'median', got {estimate!r}")
         out = self.render_image(cam2world_cv, intrinsic_cv, height, width, stride)
-        return np.where(out["accumulation"] >= min_accumulation, out["depth"], 0.0).astype(
-            np.float32
-        )
+        depth = out["depth"] if estimate == "expected" else out["median_depth"]
+        return np.where(out["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)
 
     def point_cloud(
         self,
@@ -211,6 +227,7 @@ class NerfModel(nn.Module):
         voxel_size_m: float = 0.002,
         outlier_neighbours: int = 8,
         outlier_std: float = 2.0,
+        depth_estimate: Literal["expected", "median"] = "expected",
     ) -> np.ndarray:
         """Scene surface points (N, 3) float32, world frame, from depth rendered at the given
         cameras (V, 4, 4) - usually the training views - cropped to `workspace` (anything with
@@ -222,7 +239,9 @@ class NerfModel(nn.Module):
         poses = np.asarray(cam2world_cv).reshape(-1, 4, 4)
         pts = []
         for pose in poses:
-            depth = self.render_depth(pose, intrinsic_cv, height, width, stride, min_accumulation)
+            depth = self.render_depth(
+                pose, intrinsic_cv, height, width, stride, min_accumulation, depth_estimate
+            )
             pts.append(backproject(depth, pose, intrinsic_cv, stride))
         p = crop(np.concatenate(pts, 0), workspace)
         p = voxel_downsample(p, voxel_size_m)

@@ -50,3 +50,22 @@ def render_depth(weights: torch.Tensor, bins: torch.Tensor, normalize: bool = Tr
     depth = depth / acc.clamp_min(1e-6)
     depth = torch.where(acc > 1e-6, depth, bins[..., -1])
     return torch.minimum(torch.maximum(depth, bins[..., 0]), bins[..., -1])
+
+
+def render_median_depth(weights: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """Median z-depth (R,): where a ray's normalised cumulative weight crosses 1/2, interpolated
+    linearly inside the bin that crosses it; rays with no weight report the far end.
+
+    Unlike the expected depth it never lands between two surfaces: at an object's silhouette a
+    ray that splits its weight between the object and the table behind reports one of them, not
+    a point in the air between (expected depths there form a skirt around every object)."""
+    acc = render_accumulation(weights)
+    cdf = torch.cumsum(weights, dim=-1) / acc.clamp_min(1e-6)[..., None]  # (R, S)
+    last = weights.shape[-1] - 1
+    i = torch.searchsorted(cdf.contiguous(), torch.full_like(acc, 0.5)[..., None]).clamp(max=last)
+    before = torch.where(i > 0, cdf.gather(-1, (i - 1).clamp_min(0)), 0.0)  # cdf below bin i
+    w = weights.gather(-1, i) / acc.clamp_min(1e-6)[..., None]
+    frac = ((0.5 - before) / w.clamp_min(1e-9)).clamp(0.0, 1.0)
+    lo, hi = bins.gather(-1, i), bins.gather(-1, i + 1)
+    depth = (lo + frac * (hi - lo)).squeeze(-1)
+    return torch.where(acc > 1e-6, depth, bins[..., -1])

@@ -1,4 +1,5 @@
-"""Stateless rendering: weights sum to at most 1, expected z-depth of a known plane."""
+"""Stateless rendering: weights sum to at most 1, expected z-depth of a known plane, median depth
+of a ray split between two surfaces."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from rgbgrasp_agent.nerf.renderers import (
     compute_weights,
     render_accumulation,
     render_depth,
+    render_median_depth,
     render_rgb,
 )
 from rgbgrasp_agent.nerf.samplers import bin_deltas, sample_points, uniform_bins
@@ -75,3 +77,17 @@ def test_huge_raw_densities_stay_finite_through_rendering():
     assert torch.isfinite(weights).all() and float(weights.sum()) == pytest.approx(1.0, abs=1e-3)
     weights.sum().backward()
     assert torch.isfinite(raw.grad).all()
+
+
+def test_median_depth_picks_a_surface_where_the_expected_depth_floats_between():
+    bins = torch.linspace(0.0, 3.0, 31).expand(3, 31)  # bins of 0.1
+    w = torch.zeros(3, 30)
+    w[0, 10], w[0, 20] = 0.4, 0.6  # a silhouette ray: some weight on the object, more behind
+    w[1, 10] = 0.9  # one surface: its bin's midpoint, whatever the opacity
+    median = render_median_depth(w, bins)
+    expected = render_depth(w, bins)
+    assert 1.1 < expected[0] < 2.0  # in the air between the two surfaces
+    assert 2.0 <= median[0] <= 2.1  # inside the farther surface's bin, where the cdf passes 1/2
+    torch.testing.assert_close(median[0], torch.tensor(2.0 + 0.1 * (0.1 / 0.6)))
+    torch.testing.assert_close(median[1], torch.tensor(1.05))
+    assert median[2] == 3.0  # no weight: the far end, as the expected depth

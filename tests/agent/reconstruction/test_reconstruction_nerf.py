@@ -59,3 +59,14 @@ def test_from_scratch_by_default_and_bad_warm_steps_are_rejected(obs):
     assert len(rec.reconstruct(obs).model.history) == 2
     with pytest.raises(ValueError, match="warm_start_steps"):
         NerfReconstructor(_tiny_config(), WORKSPACE, warm_start_steps=0)
+
+
+def test_cloud_and_depth_maps_use_the_chosen_depth_estimate(obs):
+    rec = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2).reconstruct(obs)
+    assert rec.depth_estimate == "median"
+    median = rec.depth_maps(stride=4)[0]
+    rec.depth_estimate = "expected"
+    expected = rec.depth_maps(stride=4)[0]
+    assert median.shape == expected.shape and not np.array_equal(median, expected)
+    with pytest.raises(ValueError, match="depth_estimate"):
+        NerfReconstructor(_tiny_config(), WORKSPACE, depth_estimate="mode")
