@@ -384,7 +384,9 @@ def run_benchmark(
             print(f"round {record['key']} failed:\n{record['traceback']}", file=sys.stderr)
 
     try:
-        if backend == "ray":
+        if not todo:
+            pass  # a finished run resumed: nothing to start, the summary is rewritten below
+        elif backend == "ray":
             errors += _run_ray(config, todo, workers, handle)
         elif workers <= 1:
             runner = RoundRunner(config)

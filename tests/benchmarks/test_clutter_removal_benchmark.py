@@ -202,6 +202,7 @@ def test_a_copied_run_directory_resumes_with_nothing_to_do(reference_run: Path, 
     copy = tmp_path / "copy"
     shutil.copytree(reference_run, copy)
     assert run_benchmark(TINY, copy) == 0
+    assert run_benchmark(TINY, copy, workers=2) == 0  # no worker processes for no rounds
     assert _records(copy, "attempts") == _records(reference_run, "attempts")
 
 
