@@ -8,6 +8,11 @@ presets in ``config`` and point-cloud utilities and metrics in ``pointcloud``.
     model = fit(Views(rgb, cam2world_cv, intrinsic_cv), prior, "rgbgrasp", workspace=workspace)
     depth = model.render_depth(cam2world_cv[0], intrinsic_cv, H, W)      # (H, W) z-depth, m
     cloud = model.point_cloud(cam2world_cv, intrinsic_cv, H, W, workspace)  # (N, 3) world
+
+Depths are each ray's expected z-depth unless ``estimate="median"`` (``render_depth``) or
+``depth_estimate="median"`` (``point_cloud``) asks for the median, which does not smear object
+silhouettes towards the table; the agent's clouds use the median
+(``rgbgrasp_agent.reconstruction.NerfReconstruction``).
 """
 
 from .config import PRESETS, LossConfig, NerfConfig, SamplerConfig, TrainerConfig, preset
