@@ -134,8 +134,9 @@ def evaluate(
     errs, masks, gt_pts = [], [], []
     for i in range(views.num_views):
         pose = views.cam2world_cv[i]
-        out = model.render_image(pose, views.intrinsic_cv, views.height, views.width, stride)
-        pred = out["depth"] if estimate == "expected" else out["median_depth"]
+        pred = model.render_depth(
+            pose, views.intrinsic_cv, views.height, views.width, stride, 0.0, estimate
+        )
         gt = depth[i][::stride, ::stride]
         m = workspace_pixels(gt, pose, views.intrinsic_cv, workspace, stride)
         errs.append(np.where(m, pred - gt, 0.0))

@@ -32,6 +32,10 @@ from .samplers import (
 )
 from .views import Box, camera_rays, intersect_box
 
+DEPTH_ESTIMATES = ("expected", "median")
+"""What `NerfModel.render_depth` can report per ray: the expected or the median z-depth of its
+weights (`renderers.render_depth`, `renderers.render_median_depth`)."""
+
 
 def proposal_anneal(step: int, anneal_steps: int) -> float:
     """Exponent on the proposal weights at `step`: 0.2 -> 1 linearly over anneal_steps."""
@@ -209,8 +213,8 @@ class NerfModel(nn.Module):
         """Z-depth (h, w) float32 in metres from an OpenCV camera, the `estimate` of each ray's
         weights; 0 = invalid (the ray misses the box or its opacity is below
         `min_accumulation`)."""
-        if estimate not in ("expected", "median"):
-            raise ValueError(f"depth estimate must be 'expected' or 'median', got {estimate!r}")
+        if estimate not in DEPTH_ESTIMATES:
+            raise ValueError(f"depth estimate must be one of {DEPTH_ESTIMATES}, got {estimate!r}")
         out = self.render_image(cam2world_cv, intrinsic_cv, height, width, stride)
         depth = out["depth"] if estimate == "expected" else out["median_depth"]
         return np.where(out["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)

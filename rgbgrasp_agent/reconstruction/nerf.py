@@ -139,6 +139,7 @@ class NerfReconstructor:
         depth_estimate: Literal["expected", "median"] = "median",
     ) -> None:
         from rgbgrasp_agent.nerf import preset
+        from rgbgrasp_agent.nerf.model import DEPTH_ESTIMATES
 
         if workspace is None:
             raise ValueError("NerfReconstructor needs the workspace its NeRF box is built around")
@@ -153,9 +154,9 @@ class NerfReconstructor:
         if warm_start_steps is not None and warm_start_steps < 1:
             raise ValueError(f"warm_start_steps must be None or >= 1, got {warm_start_steps}")
         self.warm_start_steps = warm_start_steps
-        if depth_estimate not in ("expected", "median"):
+        if depth_estimate not in DEPTH_ESTIMATES:  # now, not after the training
             raise ValueError(
-                f"depth_estimate must be 'expected' or 'median', got {depth_estimate!r}"
+                f"depth_estimate must be one of {DEPTH_ESTIMATES}, got {depth_estimate!r}"
             )
         self.depth_estimate = depth_estimate
         self._previous: Any = None
