@@ -34,6 +34,7 @@ import json
 import multiprocessing as mp
 import os
 import queue
+import signal
 import sys
 import time
 import traceback
@@ -401,6 +402,8 @@ def run_benchmark(
         else:
             errors += _run_parallel(config, todo, workers, handle)
     except KeyboardInterrupt:
+        log.close()
+        write_summary(run_dir)  # the table of the rounds committed before the stop
         print(f"\ninterrupted; continue with --resume {run_dir}", file=sys.stderr)
         raise
     finally:
@@ -581,7 +584,14 @@ def parse_args(argv: list[str] | None = None) -> tuple[BenchmarkConfig | None, a
     return BenchmarkConfig(**given), args
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(argv: list[str] | None = None) -> None:
+    # A job scheduler's stop (SIGTERM) takes the same path as Ctrl-C: the logs are closed on a
+    # committed round and the summary of the rounds so far is written.
+    signal.signal(signal.SIGTERM, _interrupt)
     config, args = parse_args(argv)
     if config is None:
         run_dir = args.resume

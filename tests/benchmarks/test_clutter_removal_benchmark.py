@@ -248,3 +248,35 @@ def test_smoke_run_of_the_nerf_methods_with_warm_start(tmp_path: Path):
     assert {a["method"] for a in attempts} == set(config.methods)
     assert all(a["depth_rmse_m"] is not None and a["depth_rmse_m"] > 0 for a in attempts)
     assert json.loads((tmp_path / "config.json").read_text())["nerf_warm_start_steps"] == 1
+
+
+def test_sigterm_stops_on_a_committed_round_with_a_summary_and_resumes(tmp_path: Path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run_dir = tmp_path / "terminated"
+    flags = ["--methods", *TINY.methods, "--scenes", "pile", "--materials", "mixed"]
+    flags += ["--rounds", "2", "--seed", "1", "--num-objects", "2", "--num-views", "3"]
+    flags += ["--image-size", "48", "64", "--robot", "flying", "--out", str(run_dir)]
+    cmd = [sys.executable, "-m", "benchmarks.clutter_removal"]
+    proc = subprocess.Popen(cmd + flags, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    rounds = run_dir / "rounds.jsonl"
+    deadline = time.time() + 300
+    while not (rounds.exists() and rounds.read_text().count("\n") >= 1):
+        assert proc.poll() is None and time.time() < deadline, proc.stderr.read().decode()
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err.decode()
+    assert "continue with --resume" in err.decode()
+    done = len(read_jsonl(rounds))
+    assert 1 <= done < 6, "the run finished before the signal: nothing was tested"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert sum(row["rounds"] for row in summary["rows"]) == done
+    config = dataclasses.replace(TINY, rounds=2)
+    assert run_benchmark(config, run_dir) == 0
+    keys = [(r["method"], r["round"]) for r in read_jsonl(rounds)]
+    assert len(keys) == len(set(keys)) == 6
