@@ -34,14 +34,9 @@ import numpy as np
 import torch
 
 from benchmarks.results_file import RESULTS_DIR, write_results
+from rgbgrasp_agent.grasping.point_cloud import voxel_downsample
 from rgbgrasp_agent.nerf import NerfTrainer, Views, preset
-from rgbgrasp_agent.nerf.pointcloud import (
-    backproject,
-    chamfer,
-    crop,
-    voxel_downsample,
-    workspace_pixels,
-)
+from rgbgrasp_agent.nerf.pointcloud import backproject, chamfer, crop, workspace_pixels
 from rgbgrasp_agent.nerf.views import Box
 from rgbgrasp_agent.reconstruction.base import Bounds
 from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior
@@ -155,7 +150,7 @@ def evaluate(
         stride=stride,
         depth_estimate=estimate,
     )
-    gt_cloud = voxel_downsample(crop(np.concatenate(gt_pts), grown), 0.002)
+    gt_cloud, _ = voxel_downsample(crop(np.concatenate(gt_pts), grown), 0.002)
     pc = chamfer(cloud, gt_cloud)
     rmse = float(np.sqrt(np.mean(err[mask] ** 2)))
     return {"depth_rmse_m": rmse, "points": int(len(cloud)), **pc}

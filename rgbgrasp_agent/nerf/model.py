@@ -238,7 +238,9 @@ class NerfModel(nn.Module):
         ``.lower`` / ``.upper``), voxel-downsampled, and with floaters removed: rays below
         `min_accumulation` opacity are dropped, then points whose mean distance to their
         `outlier_neighbours` nearest neighbours exceeds mean + outlier_std * std."""
-        from .pointcloud import backproject, crop, remove_outliers, voxel_downsample
+        from rgbgrasp_agent.grasping.point_cloud import voxel_downsample
+
+        from .pointcloud import backproject, crop, remove_outliers
 
         poses = np.asarray(cam2world_cv).reshape(-1, 4, 4)
         pts = []
@@ -248,5 +250,5 @@ class NerfModel(nn.Module):
             )
             pts.append(backproject(depth, pose, intrinsic_cv, stride))
         p = crop(np.concatenate(pts, 0), workspace)
-        p = voxel_downsample(p, voxel_size_m)
+        p, _ = voxel_downsample(p, voxel_size_m)
         return remove_outliers(p, outlier_neighbours, outlier_std).astype(np.float32)

@@ -1,5 +1,6 @@
-"""Point-cloud utilities: back-projection of z-depth, workspace crop, voxel downsampling, floater
-removal, and the reconstruction metrics (depth RMSE over workspace pixels, Chamfer, % within 5 mm).
+"""Point-cloud utilities: back-projection of z-depth, workspace crop, floater removal, and the
+reconstruction metrics (depth RMSE over workspace pixels, Chamfer, % within 5 mm). Voxel thinning
+is `grasping.point_cloud.voxel_downsample`.
 """
 
 from __future__ import annotations
@@ -29,17 +30,6 @@ def crop(points: np.ndarray, workspace, margin: float = 0.0) -> np.ndarray:
     lo = np.asarray(workspace.lower, dtype=np.float64) - margin
     hi = np.asarray(workspace.upper, dtype=np.float64) + margin
     return points[np.all((points >= lo) & (points <= hi), axis=-1)]
-
-
-def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
-    """One point (the mean) per occupied voxel of edge `voxel_size` metres."""
-    if len(points) == 0 or voxel_size <= 0:
-        return points
-    keys = np.floor(points / voxel_size).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse.reshape(-1), points)
-    return sums / counts[:, None]
 
 
 def remove_outliers(points: np.ndarray, neighbours: int = 8, std_ratio: float = 2.0) -> np.ndarray:
