@@ -33,6 +33,7 @@ import torch
 from torch.utils.data import Dataset
 
 from rgbgrasp_agent.depth_prior.config_cli import parse_config
+from rgbgrasp_env.camera import look_at
 from rgbgrasp_env.workspace import Workspace
 
 MATERIALS = ("diffuse", "specular", "transparent")
@@ -92,18 +93,13 @@ def look_at_cv(eye: np.ndarray, target: np.ndarray, roll_rad: float = 0.0) -> np
 
     World z is up; `roll_rad` turns the camera about its optical axis.
     """
-    z = np.asarray(target, float) - np.asarray(eye, float)
-    z /= np.linalg.norm(z)
-    up = np.array([0.0, 0.0, 1.0])
-    if abs(z @ up) > 0.999:  # looking straight down: any horizontal x will do
-        up = np.array([1.0, 0.0, 0.0])
-    x = np.cross(z, up)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    forward = np.asarray(target, float) - np.asarray(eye, float)
+    straight_down = abs(forward[2]) > 0.999 * np.linalg.norm(forward)
+    # Looking straight down, world z gives no image "up": any horizontal one will do.
+    T = look_at(eye, target, up=(1.0, 0.0, 0.0) if straight_down else (0.0, 0.0, 1.0))
     c, s = np.cos(roll_rad), np.sin(roll_rad)
-    x, y = c * x + s * y, -s * x + c * y
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    x, y = T[:3, 0].copy(), T[:3, 1].copy()
+    T[:3, 0], T[:3, 1] = c * x + s * y, -s * x + c * y
     return T
 
 
