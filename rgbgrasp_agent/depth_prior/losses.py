@@ -37,7 +37,20 @@ class LossWeights:
     them): objects cover a few percent of a view, so the whole-image terms barely see their
     shape, which is what the rank loss needs."""
     min_object_pixels: int = 64
-    """Images with fewer valid object pixels than this are left out of the object term."""
+    """Images with fewer valid object pixels than this are left out of the object and rank
+    terms."""
+    rank: float = 0.0
+    """Hinge loss on the order of random object-pixel pairs whose true depths differ by more
+    than `rank_min_gap_m`: the quantity the NeRF's rank loss consumes and the evaluation scores.
+    Squared errors weigh a 1 cm step on an object a hundredth of a 10 cm one; this term weighs
+    every wrongly ordered pair alike."""
+    rank_pairs: int = 4096
+    """Pixel pairs drawn per image for the rank term."""
+    rank_min_gap_m: float = 0.01
+    """Pairs whose true depth gap is at most this (metres) are not ranked."""
+    rank_margin: float = 0.5
+    """A pair stops costing once its aligned predicted gap has the true sign and at least this
+    fraction of the true gap."""
 
 
 def masked_mean_std(x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -48,10 +61,10 @@ def masked_mean_std(x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, 
     return mean, var.clamp_min(0.0).sqrt()
 
 
-def standardize(target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Target (B, H, W) shifted and scaled per image to zero mean, unit std over `mask`."""
-    mean, std = masked_mean_std(target, mask)
-    return (target - mean[:, None, None]) / (std[:, None, None] + _EPS)
+def standardize(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """`x` (B, H, W) shifted and scaled per image to zero mean, unit std over `mask`."""
+    mean, std = masked_mean_std(x, mask)
+    return (x - mean[:, None, None]) / (std[:, None, None] + _EPS)
 
 
 def align_scale_shift(
@@ -98,6 +111,42 @@ def object_ssi_mse(
     return (per_image * keep).sum() / keep.sum().clamp_min(1.0)
 
 
+def object_rank_loss(
+    pred: torch.Tensor,
+    depth_m: torch.Tensor,
+    objects: torch.Tensor,
+    weights: LossWeights,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Hinge loss on the depth order of random pairs of object pixels, mean over pairs.
+
+    Pixels are drawn uniformly from each image's `objects` mask (with replacement). Prediction
+    and depth are both standardised over the object pixels, so the term is invariant to the
+    prediction's positive scale and shift but not to a sign flip (least-squares alignment would
+    turn a reversed order right with a negative scale). A pair (i, j) whose true gap exceeds
+    `rank_min_gap_m` in metres costs max(0, margin * |g| - sign(g) * (p_i - p_j)), with g and
+    p_i - p_j the standardised true and predicted gaps. Images with fewer than
+    `min_object_pixels` object pixels are left out; 0 when no image qualifies.
+    """
+    w = weights
+    keep = objects.sum(dim=(1, 2)) >= w.min_object_pixels
+    if not bool(keep.any()):
+        return pred.new_zeros(())
+    pred, depth_m, objects = pred[keep], depth_m[keep], objects[keep].to(pred.dtype)
+    target = standardize(depth_m, objects).flatten(1)
+    pred = standardize(pred, objects).flatten(1)
+    depth_m = depth_m.flatten(1)
+    idx = torch.multinomial(
+        objects.flatten(1), 2 * w.rank_pairs, replacement=True, generator=generator
+    )
+    i, j = idx[:, : w.rank_pairs], idx[:, w.rank_pairs :]
+    gap = target.gather(1, i) - target.gather(1, j)
+    ranked = (depth_m.gather(1, i) - depth_m.gather(1, j)).abs() > w.rank_min_gap_m
+    pred_gap = pred.gather(1, i) - pred.gather(1, j)
+    hinge = torch.relu(w.rank_margin * gap.abs() - torch.sign(gap) * pred_gap) * ranked
+    return hinge.sum() / ranked.sum().clamp_min(1)
+
+
 def gradient_matching(
     pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, scales: int = 4
 ) -> torch.Tensor:
@@ -138,6 +187,7 @@ def relative_depth_loss(
     mask: torch.Tensor | None = None,
     weights: LossWeights | None = None,
     objects: torch.Tensor | None = None,
+    generator: torch.Generator | None = None,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Total training loss and its weighted terms.
 
@@ -146,8 +196,10 @@ def relative_depth_loss(
         depth_m: (B, H, W) ground-truth z-depth in metres; 0 marks an invalid pixel.
         mask: optional (B, H, W) bool/float of pixels to use, ANDed with depth_m > 0.
         weights: term weights; `LossWeights()` when None.
-        objects: optional (B, H, W) bool of object pixels, for the object term (which is left
-            out when this is None or its weight is 0).
+        objects: optional (B, H, W) bool of object pixels, for the object and rank terms (each
+            left out when this is None or its weight is 0).
+        generator: draws the rank term's pixel pairs (on the prediction's device); seed it for
+            a reproducible loss.
 
     Returns:
         (loss, terms): the scalar total, and each weighted term (detached) by name.
@@ -169,5 +221,8 @@ def relative_depth_loss(
         terms["objects"] = w.objects * object_ssi_mse(
             pred, depth_m, on_objects, w.min_object_pixels
         )
+    if objects is not None and w.rank > 0:
+        on_objects = valid * objects.to(pred.dtype)
+        terms["rank"] = w.rank * object_rank_loss(pred, depth_m, on_objects, w, generator)
     loss = sum(terms.values())
     return loss, {k: v.detach() for k, v in terms.items()}

@@ -33,6 +33,12 @@ class DepthNetConfig:
     """Inverted-residual blocks at each encoder level after the stem (same length as widths - 1)."""
     decoder_width: int = 32
     """Channels of the decoder's highest-resolution stage; deeper stages use the encoder widths."""
+    refine_blocks: int = 0
+    """Residual inverted-residual blocks after the decoder's quarter-resolution stage: capacity
+    where depth edges and the small steps on objects are drawn (at half resolution they would
+    cost four times as much). Each starts
+    as the identity (its last batch norm's scale is zero), so a network grown from trained
+    weights computes what they did until it trains (see `load_grown`)."""
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -109,6 +115,14 @@ class DepthNet(nn.Module):
         for i in range(len(w) - 2, -1, -1):
             c_up = w[-1] if i == len(w) - 2 else dec_out[i + 1]
             self.decoder.append(SeparableConv(c_up + w[i], dec_out[i]))
+        self.refine = nn.Sequential(
+            *(
+                InvertedResidual(dec_out[1], dec_out[1], expansion=config.expansion)
+                for _ in range(config.refine_blocks)
+            )
+        )
+        for block in self.refine:
+            nn.init.zeros_(block.body[-1].weight)
         # The output is predicted at half resolution and upsampled: full-resolution layers would
         # cost about as much as the whole rest of the network on a CPU.
         self.head = nn.Conv2d(dec_out[0], 1, 3, padding=1)
@@ -124,12 +138,30 @@ class DepthNet(nn.Module):
             skips.append(level(skips[-1]))
         y = skips.pop()
         y = y + self.context(F.adaptive_avg_pool2d(y, 1))
-        for stage in self.decoder:
+        for k, stage in enumerate(self.decoder):
             skip = skips.pop()
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             y = stage(torch.cat([y, skip], dim=1))
+            if k == len(self.decoder) - 2:  # the quarter-resolution stage
+                y = self.refine(y)
         y = F.interpolate(self.head(y), size=x.shape[-2:], mode="bilinear", align_corners=False)
         return y[..., :h, :w]
+
+
+def load_grown(model: DepthNet, state_dict: dict[str, torch.Tensor]) -> list[str]:
+    """Load weights of a network with fewer refine blocks into `model`; returns the parameter
+    names left at their (identity) initialisation. Any other mismatch raises."""
+    try:
+        missing, unexpected = model.load_state_dict(state_dict, strict=False)
+    except RuntimeError as e:  # shapes differ: another architecture
+        raise ValueError(f"weights do not fit this DepthNet: {e}") from e
+    grown = [k for k in missing if k.startswith("refine.")]
+    if unexpected or len(grown) != len(missing):
+        raise ValueError(
+            "weights do not fit this DepthNet apart from new refine blocks: "
+            f"missing {sorted(set(missing) - set(grown))}, unexpected {sorted(unexpected)}"
+        )
+    return grown
 
 
 def normalize_rgb(rgb_uint8: torch.Tensor) -> torch.Tensor:

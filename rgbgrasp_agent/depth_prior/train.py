@@ -38,6 +38,7 @@ from rgbgrasp_agent.depth_prior.model import (
     DepthNet,
     DepthNetConfig,
     count_parameters,
+    load_grown,
     normalize_rgb,
 )
 
@@ -85,6 +86,8 @@ class TrainConfig:
     """Weight of 1 - Pearson r (fixes the sign convention)."""
     object_weight: float = 0.0
     """Weight of the SSI MSE on object pixels alone (see `LossWeights.objects`)."""
+    rank_weight: float = 0.0
+    """Weight of the hinge loss on the order of object-pixel pairs (see `LossWeights.rank`)."""
     widths: tuple[int, ...] = DepthNetConfig.widths
     """Encoder channels per level (see `DepthNetConfig`)."""
     blocks_per_level: tuple[int, ...] = DepthNetConfig.blocks_per_level
@@ -93,6 +96,9 @@ class TrainConfig:
     """Channel expansion inside the blocks."""
     decoder_width: int = DepthNetConfig.decoder_width
     """Channels of the decoder's last stage."""
+    refine_blocks: int = DepthNetConfig.refine_blocks
+    """Identity-initialised residual blocks before the head (see `DepthNetConfig`); more than
+    `init_from` has grows that network."""
     seed: int = 0
     """Seeds initialisation, shuffling and augmentation."""
     threads: int = 1
@@ -117,6 +123,7 @@ class TrainConfig:
             expansion=self.expansion,
             blocks_per_level=self.blocks_per_level,
             decoder_width=self.decoder_width,
+            refine_blocks=self.refine_blocks,
         )
 
     def loss_weights(self) -> LossWeights:
@@ -125,6 +132,7 @@ class TrainConfig:
             gradient=self.gradient_weight,
             correlation=self.correlation_weight,
             objects=self.object_weight,
+            rank=self.rank_weight,
         )
 
 
@@ -257,8 +265,8 @@ def train(cfg: TrainConfig, argv: Sequence[str] | None = None) -> dict:
         train_seconds, best = ck["train_seconds"], ck["best"]
         print(f"[train] resumed {last}: epoch {epoch}, step {step}, {train_seconds / 60:.1f} min")
     elif cfg.init_from is not None:
-        model.load_state_dict(_load_state_dict(cfg.init_from))
-        print(f"[train] initialised from {cfg.init_from}")
+        grown = load_grown(model, _load_state_dict(cfg.init_from))
+        print(f"[train] initialised from {cfg.init_from} ({len(grown)} new refine tensors)")
     ema = copy.deepcopy(model).eval()
     if resumed and "ema" in ck:
         ema.load_state_dict(ck["ema"])
@@ -323,8 +331,14 @@ def train(cfg: TrainConfig, argv: Sequence[str] | None = None) -> dict:
             depth_m = torch.stack(depth).to(device)
             for group in opt.param_groups:
                 group["lr"] = learning_rate(cfg, step, total_steps)
+            # Pairs of the rank term drawn from (seed, step): a resumed run draws the same ones.
+            pairs = torch.Generator(device=device).manual_seed(cfg.seed * 1_000_003 + step)
             loss, terms = relative_depth_loss(
-                model(x), depth_m, weights=weights, objects=torch.stack(objects).to(device)
+                model(x),
+                depth_m,
+                weights=weights,
+                objects=torch.stack(objects).to(device),
+                generator=pairs,
             )
             check_finite(loss, terms, epoch, step)
             opt.zero_grad(set_to_none=True)

@@ -99,3 +99,30 @@ def test_object_term_sees_object_shape_that_the_image_terms_barely_weigh() -> No
     scaled, scaled_terms = relative_depth_loss(7.0 * flat - 1.0, depth, weights=w, objects=objects)
     torch.testing.assert_close(scaled_terms["objects"], flat_terms["objects"], rtol=1e-4, atol=1e-6)
     assert "objects" not in relative_depth_loss(flat, depth, objects=objects)[1]
+
+
+def test_rank_term_counts_wrongly_ordered_object_pairs_whatever_their_gap() -> None:
+    depth = _depth(b=2)
+    objects = torch.zeros_like(depth, dtype=torch.bool)
+    objects[:, 4:20, 6:26] = True
+    # A staircase of 2 cm steps on the object: small gaps that squared errors barely weigh.
+    steps = torch.arange(20, dtype=depth.dtype)[None, None, :] // 5
+    depth[:, 4:20, 6:26] = 0.5 + 0.02 * steps
+    w = LossWeights(rank=1.0, rank_pairs=2048)
+
+    def rank(pred: torch.Tensor, seed: int = 0) -> torch.Tensor:
+        g = torch.Generator().manual_seed(seed)
+        return relative_depth_loss(pred, depth, weights=w, objects=objects, generator=g)[1]["rank"]
+
+    assert rank(4.0 * depth - 1.0) < 1e-6
+    # Scale and shift of the prediction change nothing; the same generator seed, the same pairs.
+    reversed_steps = depth.clone()
+    reversed_steps[:, 4:20, 6:26] = 0.5 + 0.02 * (3 - steps)
+    bad = rank(reversed_steps)
+    torch.testing.assert_close(rank(9.0 * reversed_steps + 3.0), bad, rtol=1e-4, atol=1e-6)
+    assert bad > 0.5
+    # Images with too few object pixels are left out: the term is 0, not NaN.
+    few = LossWeights(rank=1.0, min_object_pixels=10_000)
+    terms = relative_depth_loss(depth, depth, weights=few, objects=objects)[1]
+    assert terms["rank"] == 0.0
+    assert "rank" not in relative_depth_loss(depth, depth, objects=objects)[1]

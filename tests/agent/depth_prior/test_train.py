@@ -108,3 +108,47 @@ def test_learning_rate_schedule() -> None:
     assert learning_rate(cfg, 100, 100) == pytest.approx(1e-4)
     mid = learning_rate(cfg, 55, 100)
     assert mid == pytest.approx(1e-4 + 0.9e-3 * 0.5)
+
+
+def test_a_grown_network_starts_as_its_parent_and_trains_with_the_rank_term(
+    tmp_path, small_shards
+) -> None:
+    from rgbgrasp_agent.depth_prior.model import DepthNet, DepthNetConfig, load_grown
+
+    cfg = TrainConfig(data=tuple(map(str, small_shards)), **TINY)
+    parent_dir = tmp_path / "parent"
+    train(replace(cfg, run_dir=str(parent_dir), epochs=1))
+    parent_weights = torch.load(parent_dir / "last.pt", weights_only=True)["model"]
+    arch = dict(
+        widths=TINY["widths"],
+        blocks_per_level=TINY["blocks_per_level"],
+        expansion=TINY["expansion"],
+        decoder_width=TINY["decoder_width"],
+    )
+    parent, grown = (
+        DepthNet(DepthNetConfig(**arch)),
+        DepthNet(DepthNetConfig(**arch, refine_blocks=2)),
+    )
+    parent.load_state_dict(parent_weights)
+    assert len(load_grown(grown, parent_weights)) > 0
+    x = normalize_rgb(torch.from_numpy(np.load(small_shards[0])["rgb"][:2]))
+    with torch.no_grad():
+        torch.testing.assert_close(grown.eval()(x), parent.eval()(x))
+    with pytest.raises(ValueError, match="do not fit"):
+        load_grown(DepthNet(DepthNetConfig(**{**arch, "decoder_width": 12})), parent_weights)
+
+    child = replace(
+        cfg,
+        run_dir=str(tmp_path / "child"),
+        epochs=3,
+        init_from=str(parent_dir / "last.pt"),
+        refine_blocks=2,
+        rank_weight=1.0,
+        object_weight=1.0,
+    )
+    train(child)
+    log = [json.loads(x) for x in (tmp_path / "child" / "log.jsonl").read_text().splitlines()]
+    assert all(np.isfinite(e["train_rank"]) and e["train_rank"] > 0 for e in log)
+    # The refine blocks trained: their scales left zero.
+    trained = torch.load(tmp_path / "child" / "last.pt", weights_only=True)["model"]
+    assert float(trained["refine.0.body.3.weight"].abs().sum()) > 0
