@@ -25,8 +25,8 @@ import torch
 
 from rgbgrasp_agent.depth_prior.config_cli import parse_config
 from rgbgrasp_agent.depth_prior.interface import DEFAULT_WEIGHTS, save_weights, weights_dir
-from rgbgrasp_agent.depth_prior.model import DepthNet, DepthNetConfig, count_parameters
-from rgbgrasp_agent.depth_prior.train import load_validation_images, validate
+from rgbgrasp_agent.depth_prior.model import DepthNet, count_parameters
+from rgbgrasp_agent.depth_prior.train import load_validation_images, run_model_config, validate
 
 
 @dataclass(frozen=True)
@@ -100,14 +100,7 @@ def export(cfg: ExportConfig) -> dict:
             break
         stages.insert(0, _stage(parent))
     run_cfg = json.loads((run / "config.json").read_text())["config"]
-    model = DepthNet(
-        DepthNetConfig(
-            widths=tuple(run_cfg["widths"]),
-            expansion=run_cfg["expansion"],
-            blocks_per_level=tuple(run_cfg["blocks_per_level"]),
-            decoder_width=run_cfg["decoder_width"],
-        )
-    )
+    model = DepthNet(run_model_config(run))
     ck = torch.load(run / f"{cfg.checkpoint}.pt", map_location="cpu", weights_only=True)
     model.load_state_dict(ck.get("ema") or ck["model"])
     # The exported weights are validated afresh: a 'last' checkpoint may lie between epochs.

@@ -23,7 +23,7 @@ import shlex
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -223,6 +223,14 @@ def update_ema(ema: DepthNet, model: DepthNet, decay: float, step: int) -> None:
             e.mul_(d).add_(m.detach(), alpha=1 - d)
         else:
             e.copy_(m)
+
+
+def run_model_config(run_dir: str | Path) -> DepthNetConfig:
+    """The architecture a training run's `config.json` trained (fields a run predates take
+    their defaults)."""
+    cfg = json.loads((Path(run_dir) / "config.json").read_text())["config"]
+    names = {f.name for f in fields(DepthNetConfig)}
+    return DepthNetConfig.from_dict({k: v for k, v in cfg.items() if k in names})
 
 
 def _load_state_dict(path: str | Path) -> dict[str, torch.Tensor]:

@@ -12,7 +12,13 @@ import torch
 from rgbgrasp_agent.depth_prior.dataset import write_shard
 from rgbgrasp_agent.depth_prior.losses import relative_depth_loss
 from rgbgrasp_agent.depth_prior.model import normalize_rgb
-from rgbgrasp_agent.depth_prior.train import NonFiniteLossError, TrainConfig, learning_rate, train
+from rgbgrasp_agent.depth_prior.train import (
+    NonFiniteLossError,
+    TrainConfig,
+    learning_rate,
+    run_model_config,
+    train,
+)
 
 TINY = dict(
     widths=(8, 12, 16, 24, 32),
@@ -32,17 +38,9 @@ TINY = dict(
 
 
 def _loss_on(run_dir, shards, checkpoint: str) -> float:
-    from rgbgrasp_agent.depth_prior.model import DepthNet, DepthNetConfig
+    from rgbgrasp_agent.depth_prior.model import DepthNet
 
-    cfg = json.loads((run_dir / "config.json").read_text())["config"]
-    model = DepthNet(
-        DepthNetConfig(
-            widths=tuple(cfg["widths"]),
-            expansion=cfg["expansion"],
-            blocks_per_level=tuple(cfg["blocks_per_level"]),
-            decoder_width=cfg["decoder_width"],
-        )
-    )
+    model = DepthNet(run_model_config(run_dir))
     model.load_state_dict(torch.load(run_dir / checkpoint, weights_only=True)["model"])
     model.eval()
     with np.load(shards[0]) as z:
@@ -149,6 +147,26 @@ def test_a_grown_network_starts_as_its_parent_and_trains_with_the_rank_term(
     train(child)
     log = [json.loads(x) for x in (tmp_path / "child" / "log.jsonl").read_text().splitlines()]
     assert all(np.isfinite(e["train_rank"]) and e["train_rank"] > 0 for e in log)
-    # The refine blocks trained: their scales left zero.
+    # The refine blocks trained: their scales moved off zero.
     trained = torch.load(tmp_path / "child" / "last.pt", weights_only=True)["model"]
     assert float(trained["refine.0.body.3.weight"].abs().sum()) > 0
+
+
+def test_export_ships_loadable_weights_with_the_record_of_every_stage(
+    tmp_path, small_shards
+) -> None:
+    from rgbgrasp_agent.depth_prior import load_depth_prior
+    from rgbgrasp_agent.depth_prior.export import ExportConfig, export
+
+    cfg = TrainConfig(data=tuple(map(str, small_shards)), epochs=1, **TINY)
+    train(replace(cfg, run_dir=str(tmp_path / "s1")))
+    stage2 = replace(cfg, run_dir=str(tmp_path / "s2"), init_from=str(tmp_path / "s1" / "best.pt"))
+    train(replace(stage2, refine_blocks=1))
+    out = tmp_path / "weights" / "tiny.pt"
+    record = export(ExportConfig(run_dir=str(tmp_path / "s2"), out=str(out), note="test"))
+    assert [s["run_dir"] for s in record["stages"]] == [str(tmp_path / "s1"), str(tmp_path / "s2")]
+    assert record["architecture"]["refine_blocks"] == 1
+    assert json.loads(out.with_suffix(".json").read_text())["sha256"] == record["sha256"]
+    rgb = np.load(small_shards[0])["rgb"][:2]
+    depth = load_depth_prior(out)(rgb)
+    assert np.asarray(depth).shape == rgb.shape[:3] and np.isfinite(depth).all()
