@@ -111,6 +111,9 @@ class TrainConfig:
     """Write `last.pt` at least this often, besides every epoch end."""
     max_minutes: float | None = None
     """Stop (after checkpointing) once this run's session has trained this long; resume later."""
+    stop_after_epochs: int | None = None
+    """End the run after this many epochs although the learning-rate schedule spans `epochs`
+    (how the first stage of the shipped weights was cut short)."""
     init_from: str | None = None
     """Start from the weights of this file (a run's best.pt / last.pt or shipped weights) instead
     of a random initialisation: a fine-tuning stage. Ignored when the run resumes."""
@@ -323,7 +326,10 @@ def train(cfg: TrainConfig, argv: Sequence[str] | None = None) -> dict:
     last_ckpt = time.time()
     entry: dict = {}
     model.train()
-    while epoch < cfg.epochs:
+    last_epoch = (
+        cfg.epochs if cfg.stop_after_epochs is None else min(cfg.epochs, cfg.stop_after_epochs)
+    )
+    while epoch < last_epoch:
         data.set_epoch(epoch)
         order = np.random.default_rng([cfg.seed, epoch]).permutation(len(data))
         sums: dict[str, float] = {}

@@ -170,3 +170,20 @@ def test_export_ships_loadable_weights_with_the_record_of_every_stage(
     rgb = np.load(small_shards[0])["rgb"][:2]
     depth = load_depth_prior(out)(rgb)
     assert np.asarray(depth).shape == rgb.shape[:3] and np.isfinite(depth).all()
+
+
+def test_stop_after_epochs_cuts_the_run_but_keeps_the_full_schedule(tmp_path, small_shards) -> None:
+    cfg = TrainConfig(
+        data=tuple(map(str, small_shards)),
+        epochs=4,
+        stop_after_epochs=1,
+        run_dir=str(tmp_path),
+        **TINY,
+    )
+    train(cfg)
+    log = (tmp_path / "log.jsonl").read_text().splitlines()
+    last = torch.load(tmp_path / "last.pt", weights_only=True)
+    assert len(log) == 1 and last["epoch"] == 1
+    steps_per_epoch = last["step"]
+    lr = last["optimizer"]["param_groups"][0]["lr"]
+    assert lr == pytest.approx(learning_rate(cfg, steps_per_epoch - 1, 4 * steps_per_epoch))
