@@ -11,7 +11,7 @@ on objects. Writes `benchmarks/results/depth_prior.{json,md}` in the shared resu
 test shards come from
 
     python -m rgbgrasp_agent.depth_prior.dataset --source env --object-set test --robot panda \
-        --out runs/depth_prior/data/env_test --num-shards 16 --scenes-per-shard 2 \
+        --out runs/depth_prior/data/env_test --num-shards 64 --scenes-per-shard 2 \
         --trajectory-views-per-scene 6 --random-views-per-scene 6 --seed 1000
 
 (the published numbers used `--robot panda`, since the flying hand did not build at the time;

@@ -14,8 +14,9 @@ The depth prior of the rank loss is the shipped network (`--prior learned`, the 
 STAND-IN built from ground truth (`--prior stand-in`, for studying the loss apart from the
 prior's errors): ground-truth depth through a monotone distortion (sqrt), times a smooth
 image-scale random field of +-5% (like a monocular network's low-frequency errors) plus
-per-pixel noise of 0.002 (about 0.3% of the prior's value). Rows say which prior the rank loss
-used.
+per-pixel noise of 0.002 (about 0.3% of the prior's value); `--prior-weights` takes another
+network's weights. Rows say which prior the rank loss used (the weights file's name,
+"stand-in", or "none").
 
     python -m benchmarks.nerf_reconstruction --source env --scenes 2 --budget 30
     python -m benchmarks.nerf_reconstruction --source synthetic --scenes 2 --budget 30
@@ -34,12 +35,13 @@ import numpy as np
 import torch
 
 from benchmarks.results_file import RESULTS_DIR, write_results
+from rgbgrasp_agent.depth_prior import load_depth_prior
 from rgbgrasp_agent.grasping.point_cloud import voxel_downsample
 from rgbgrasp_agent.nerf import NerfTrainer, Views, preset
 from rgbgrasp_agent.nerf.pointcloud import backproject, chamfer, crop, workspace_pixels
 from rgbgrasp_agent.nerf.views import Box
 from rgbgrasp_agent.reconstruction.base import Bounds
-from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior
+from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior, shipped_prior_path
 
 CROP_TOLERANCE_M = 0.005
 """Growth of the workspace when the clouds are compared (see `evaluate`)."""
@@ -197,10 +199,24 @@ def main() -> None:
         default="learned",
         help="the rank loss's prior: the shipped network, or the ground-truth stand-in",
     )
+    ap.add_argument(
+        "--prior-weights",
+        default=None,
+        help="with --prior learned: weights of another built-in-prior network (e.g. one exported "
+        "by rgbgrasp_agent.depth_prior.export) instead of the shipped ones",
+    )
     ap.add_argument("--out", default=str(RESULTS_DIR / "reconstruction.json"))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    learned = load_shipped_prior() if args.prior == "learned" else None
+    learned, prior_label = None, args.prior
+    if args.prior == "learned":
+        # Rows name the weights file, so figures made with different priors are told apart.
+        prior_label = Path(args.prior_weights or shipped_prior_path() or "none").name
+        learned = (
+            load_shipped_prior()
+            if args.prior_weights is None
+            else load_depth_prior(args.prior_weights)
+        )
 
     rows, per_scene = [], []
     for kind in args.kinds.split(","):
@@ -276,7 +292,7 @@ def main() -> None:
                             "steps": float(np.mean([m["steps"] for m in ms])),
                             "chamfer_m": float(np.mean([m["chamfer_m"] for m in ms])),
                             "within_5mm": float(np.mean([m["within_5mm"] for m in ms])),
-                            "prior": args.prior if preset(name).loss.rank_weight > 0 else "none",
+                            "prior": prior_label if preset(name).loss.rank_weight > 0 else "none",
                             "depth_estimate": args.depth_estimate,
                         }
                     )

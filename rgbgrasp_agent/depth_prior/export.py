@@ -1,7 +1,7 @@
 """Turn a training run into shipped weights plus the JSON record of how they were made.
 
-    python -m rgbgrasp_agent.depth_prior.export --run-dir runs/depth_prior/v0 \
-        --out rgbgrasp_agent/depth_prior/weights/depthnet_v0.pt
+    python -m rgbgrasp_agent.depth_prior.export --run-dir runs/depth_prior/v5_rank \
+        --out rgbgrasp_agent/depth_prior/weights/depthnet_v1.pt
 
 The record (`<out>.json`) lists every stage that led to the weights: a run started with
 `--init-from <other run>/best.pt` pulls in that run's stage too. For each stage: the exact

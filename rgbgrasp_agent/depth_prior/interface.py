@@ -47,7 +47,7 @@ from rgbgrasp_agent.depth_prior.model import DepthNet, DepthNetConfig, normalize
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
 
-DEFAULT_WEIGHTS = "depthnet_v0.pt"
+DEFAULT_WEIGHTS = "depthnet_v1.pt"
 """File name of the shipped weights inside `rgbgrasp_agent/depth_prior/weights/`."""
 
 

@@ -51,7 +51,7 @@ def test_shipped_prior_orders_an_environment_scene_of_test_objects() -> None:
     for p, d, s in zip(pred, info["gt_depth"], info["gt_segmentation"], strict=True):
         acc["objects"].add(evaluate_image(p, d, s > 0, rng))
         acc["all"].add(evaluate_image(p, d, np.ones_like(s, dtype=bool), rng))
-    # Measured with the shipped weights: 0.870 on objects, 0.961 on all pixels, AbsRel 0.028.
+    # Measured with the shipped weights: 0.908 on objects, 0.971 on all pixels, AbsRel 0.024.
     # A prior that only knows "higher in the image is farther" gets about 0.7 on objects.
     assert acc["objects"].pairs > 10000 and acc["objects"].ordinal_accuracy > 0.85
     assert acc["all"].ordinal_accuracy > 0.94
