@@ -1,8 +1,9 @@
 """Training losses for relative depth: free functions of (prediction, target, mask) batches.
 
-The prediction has no scale or shift, so every loss here first aligns it to the target per image
-by least squares (MiDaS, Ranftl et al. 2020) and is therefore unchanged when the prediction is
-multiplied by a positive number or offset by a constant. The target is standardised per image
+The prediction has no scale or shift, so the squared-error losses first align it to the target
+per image by least squares (MiDaS, Ranftl et al. 2020), and the rank term standardises it; each is
+therefore unchanged when the prediction is multiplied by a positive number or offset by a
+constant. The target is standardised per image
 (zero mean, unit standard deviation over valid pixels) so that near and far scenes weigh alike.
 
 Least-squares alignment alone would also accept a prediction that is upside down (a negative
@@ -49,8 +50,8 @@ class LossWeights:
     rank_min_gap_m: float = 0.01
     """Pairs whose true depth gap is at most this (metres) are not ranked."""
     rank_margin: float = 0.5
-    """A pair stops costing once its aligned predicted gap has the true sign and at least this
-    fraction of the true gap."""
+    """A pair stops costing once its predicted gap has the true sign and at least this fraction
+    of the true gap (both standardised over the image's object pixels)."""
 
 
 def masked_mean_std(x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

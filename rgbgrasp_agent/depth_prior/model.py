@@ -36,9 +36,9 @@ class DepthNetConfig:
     refine_blocks: int = 0
     """Residual inverted-residual blocks after the decoder's quarter-resolution stage: capacity
     where depth edges and the small steps on objects are drawn (at half resolution they would
-    cost four times as much). Each starts
-    as the identity (its last batch norm's scale is zero), so a network grown from trained
-    weights computes what they did until it trains (see `load_grown`)."""
+    cost four times as much). Each starts as the identity (its last batch norm's scale is
+    zero), so a network grown from trained weights computes what they did until it trains
+    (see `load_grown`)."""
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

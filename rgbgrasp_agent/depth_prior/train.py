@@ -97,7 +97,7 @@ class TrainConfig:
     decoder_width: int = DepthNetConfig.decoder_width
     """Channels of the decoder's last stage."""
     refine_blocks: int = DepthNetConfig.refine_blocks
-    """Identity-initialised residual blocks before the head (see `DepthNetConfig`); more than
+    """Identity-initialised residual blocks in the decoder (see `DepthNetConfig`); more than
     `init_from` has grows that network."""
     seed: int = 0
     """Seeds initialisation, shuffling and augmentation."""
