@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Reproduce the shipped depth prior from nothing: render the data, train its stages, export the
 # weights with their record, evaluate them on the test split of objects.
-#   bash scripts/train_depth_prior.sh   # ~2.5 h of training + ~40 min of rendering on 2 busy cores
-# (the shipped run, on a machine shared with other jobs); rerun after a stop to resume.
+#   bash scripts/train_depth_prior.sh   # rerun after a stop to resume
+# The shipped run took 129 min of training and about 25 min of rendering on 2 cores shared with
+# other jobs.
 # Every step resumes: the renderer skips shards that exist, each training stage continues from
 # its run directory's last.pt and does nothing once finished. The stages are those recorded in
 # rgbgrasp_agent/depth_prior/weights/depthnet_v1.json; the first was stopped by hand after 2 of
