@@ -207,6 +207,8 @@ def main() -> None:
     )
     ap.add_argument("--out", default=str(RESULTS_DIR / "reconstruction.json"))
     args = ap.parse_args()
+    if args.prior_weights is not None and args.prior != "learned":
+        ap.error("--prior-weights is the learned prior's; drop it with --prior stand-in")
     torch.set_num_threads(args.threads)
     learned, prior_label = None, args.prior
     if args.prior == "learned":
