@@ -99,14 +99,16 @@ def export(cfg: ExportConfig) -> dict:
         if not (parent / "config.json").exists():
             break
         stages.insert(0, _stage(parent))
-    run_cfg = json.loads((run / "config.json").read_text())["config"]
+    run_json = json.loads((run / "config.json").read_text())
     model = DepthNet(run_model_config(run))
     ck = torch.load(run / f"{cfg.checkpoint}.pt", map_location="cpu", weights_only=True)
     model.load_state_dict(ck.get("ema") or ck["model"])
     # The exported weights are validated afresh: a 'last' checkpoint may lie between epochs.
-    val_paths = [Path(p) for p in json.loads((run / "config.json").read_text())["val_shards"]]
+    val_paths = [Path(p) for p in run_json["val_shards"]]
     val = validate(
-        model, load_validation_images(val_paths, run_cfg["val_images"]), torch.device("cpu")
+        model,
+        load_validation_images(val_paths, run_json["config"]["val_images"]),
+        torch.device("cpu"),
     )
     at = ck["entry"] if "entry" in ck else ck
     out = Path(cfg.out)

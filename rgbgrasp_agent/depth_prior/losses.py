@@ -217,13 +217,12 @@ def relative_depth_loss(
         "gradient": w.gradient * gradient_matching(pred, target, valid, w.gradient_scales),
         "correlation": w.correlation * correlation_loss(pred, target, valid),
     }
-    if objects is not None and w.objects > 0:
-        on_objects = valid * objects.to(pred.dtype)
+    on_objects = None if objects is None else valid * objects.to(pred.dtype)
+    if on_objects is not None and w.objects > 0:
         terms["objects"] = w.objects * object_ssi_mse(
             pred, depth_m, on_objects, w.min_object_pixels
         )
-    if objects is not None and w.rank > 0:
-        on_objects = valid * objects.to(pred.dtype)
+    if on_objects is not None and w.rank > 0:
         terms["rank"] = w.rank * object_rank_loss(pred, depth_m, on_objects, w, generator)
     loss = sum(terms.values())
     return loss, {k: v.detach() for k, v in terms.items()}
