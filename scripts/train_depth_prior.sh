@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 D=runs/depth_prior
 DATA="$D/data"
-dataset() { python -m rgbgrasp_agent.depth_prior.dataset "$@"; }
+dataset() { python -m benchmarks.depth_prior_data "$@"; }
 trainer() { python -m rgbgrasp_agent.depth_prior.train "$@"; }
 
 # Data: environment renders of the train split (two processes), procedural scenes, and

@@ -5,7 +5,7 @@ capsules, ellipsoids) in diffuse, specular or transparent materials, seen by a f
 down at the workspace from a random pose. The depth of transparent objects is rendered with their
 alpha set to 1, so it sees them as solid, like the environment's ground truth. The scenes serve
 the tests (no dependency on the environment) and a pre-training set; the shipped prior is trained
-on environment renders (see `dataset.py`).
+on environment renders (see `benchmarks/depth_prior_data.py`).
 
 Rendering is headless: set `MUJOCO_GL=egl` (or `osmesa`) before importing mujoco.
 """
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_agent.grasping.detector import WorkspaceLike, workspace_bounds
 
 MATERIALS = ("diffuse", "specular", "transparent")
 _MAX_DEPTH_M = 3.0
@@ -47,7 +47,9 @@ def _rgba(rng: np.random.Generator, alpha: float = 1.0) -> str:
     return f"{c[0]:.3f} {c[1]:.3f} {c[2]:.3f} {alpha:.3f}"
 
 
-def _scene_xml(rng: np.random.Generator, cfg: SyntheticSceneConfig, ws: Workspace) -> str:
+def _scene_xml(
+    rng: np.random.Generator, cfg: SyntheticSceneConfig, lower: np.ndarray, size: np.ndarray
+) -> str:
     """MJCF of one random scene; object geoms are named obj<i>, i = 1..n."""
     n = int(rng.integers(cfg.min_objects, cfg.max_objects + 1))
     table_tex = rng.choice(["checker", "gradient", "flat"])
@@ -60,7 +62,7 @@ def _scene_xml(rng: np.random.Generator, cfg: SyntheticSceneConfig, ws: Workspac
         f'specular="{rng.uniform(0.0, 0.5):.2f}"/>',
     ]
     geoms = []
-    lo, size = np.asarray(ws.lower), ws.size
+    lo = lower
     for i in range(1, n + 1):
         material = cfg.materials if cfg.materials != "mixed" else rng.choice(MATERIALS)
         shape = rng.choice(_SHAPES)
@@ -74,7 +76,7 @@ def _scene_xml(rng: np.random.Generator, cfg: SyntheticSceneConfig, ws: Workspac
             )
         else:
             sz, hz = " ".join(f"{h:.4f}" for h in half), half[2]
-        xy = lo[:2] + rng.uniform(0.1, 0.9, 2) * size
+        xy = lo[:2] + rng.uniform(0.1, 0.9, 2) * size[:2]
         tilt = rng.uniform(-0.4, 0.4, 2) if rng.random() < 0.4 else np.zeros(2)
         euler = f"{tilt[0]:.3f} {tilt[1]:.3f} {rng.uniform(0, 2 * np.pi):.3f}"
         z = hz * (1.0 - 0.3 * rng.random()) + (0.0 if rng.random() < 0.8 else rng.uniform(0, 0.08))
@@ -128,13 +130,16 @@ class SyntheticSceneRenderer:
 
     def __init__(
         self,
+        workspace: WorkspaceLike,
         image_size: tuple[int, int] = (240, 320),
         config: SyntheticSceneConfig | None = None,
-        workspace: Workspace | None = None,
     ) -> None:
+        """`workspace`: where the objects stand and the cameras aim (`.lower`/`.upper` in metres,
+        world frame, or a (lower, upper) pair; lower z is the table top)."""
         self.height, self.width = image_size
         self.config = config or SyntheticSceneConfig()
-        self.workspace = workspace or Workspace()
+        self.lower, upper = workspace_bounds(workspace)
+        self.size = upper - self.lower
 
     def render_scene(self, seed: int, num_views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One random scene from `num_views` random cameras.
@@ -145,7 +150,7 @@ class SyntheticSceneRenderer:
         """
         rng = np.random.default_rng(seed)
         cfg = self.config
-        model = mujoco.MjModel.from_xml_string(_scene_xml(rng, cfg, self.workspace))
+        model = mujoco.MjModel.from_xml_string(_scene_xml(rng, cfg, self.lower, self.size))
         model.vis.global_.fovy = cfg.fovy_deg
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
@@ -162,7 +167,8 @@ class SyntheticSceneRenderer:
             for _ in range(num_views):
                 cam = mujoco.MjvCamera()
                 cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-                target = self.workspace.table_center + np.array(
+                table_center = self.lower + np.array([0.5, 0.5, 0.0]) * self.size
+                target = table_center + np.array(
                     [*rng.uniform(-0.1, 0.1, 2), rng.uniform(0.0, 0.06)]
                 )
                 cam.lookat[:] = target

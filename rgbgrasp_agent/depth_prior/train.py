@@ -166,7 +166,9 @@ def check_finite(loss: torch.Tensor, terms: dict[str, torch.Tensor], epoch: int,
 def _split_data(cfg: TrainConfig) -> tuple[list[Path], list[Path]]:
     paths = shard_paths(cfg.data)
     if not paths:
-        raise FileNotFoundError(f"no shards in {cfg.data}; render them with depth_prior.dataset")
+        raise FileNotFoundError(
+            f"no shards in {cfg.data}; render them with benchmarks.depth_prior_data"
+        )
     if cfg.val_data is not None:
         return paths, shard_paths([cfg.val_data])
     if len(paths) <= cfg.val_shards:

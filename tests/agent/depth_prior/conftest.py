@@ -9,7 +9,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from rgbgrasp_agent.depth_prior.dataset import DatasetConfig, generate  # noqa: E402
+from benchmarks.depth_prior_data import DatasetConfig, generate  # noqa: E402
+from rgbgrasp_env.workspace import Workspace  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -35,5 +36,7 @@ def scene_320x240() -> dict[str, np.ndarray]:
     """Two views of one full-size mixed-material synthetic scene."""
     from rgbgrasp_agent.depth_prior.synthetic import SyntheticSceneRenderer
 
-    rgb, depth, seg = SyntheticSceneRenderer((240, 320)).render_scene(seed=3, num_views=2)
+    rgb, depth, seg = SyntheticSceneRenderer(Workspace(), (240, 320)).render_scene(
+        seed=3, num_views=2
+    )
     return {"rgb": rgb, "depth_m": depth, "segmentation": seg}

@@ -5,13 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from rgbgrasp_agent.depth_prior.dataset import (
-    DatasetConfig,
-    DepthPairs,
-    generate,
-    look_at_cv,
-    random_poses_around,
-)
+from benchmarks.depth_prior_data import DatasetConfig, generate, look_at_cv, random_poses_around
+from rgbgrasp_agent.depth_prior.dataset import DepthPairs
 from rgbgrasp_env.workspace import Workspace
 
 
@@ -39,7 +34,9 @@ def test_synthetic_depth_is_metric_and_sees_transparent_objects_solid(scene_320x
 def test_transparent_object_depth_is_not_the_table_behind() -> None:
     from rgbgrasp_agent.depth_prior.synthetic import SyntheticSceneConfig, SyntheticSceneRenderer
 
-    r = SyntheticSceneRenderer((96, 128), SyntheticSceneConfig(materials="transparent"))
+    r = SyntheticSceneRenderer(
+        Workspace(), (96, 128), SyntheticSceneConfig(materials="transparent")
+    )
     rgb, depth, seg = r.render_scene(seed=5, num_views=2)
     assert (seg > 0).sum() > 200
     # Transparent geoms would let the depth buffer through to the table if they were not made
