@@ -1,16 +1,24 @@
-"""Warm start against from-scratch NeRF training on the second observation of a round.
+"""Warm start against from-scratch NeRF training over the observations of a round.
 
 Within a clutter-removal round the scene changes only where an object was lifted (and where its
 neighbours slid), so the NeRF of the previous attempt is a good initialisation for the next one.
-For each seeded scene this script reconstructs the first observation from scratch, executes the
-ground-truth oracle's best grasp (so the scene changes as it does in a round), and reconstructs
-the second observation with the same preset from scratch with the preset's steps, and
-warm-started from the first reconstruction with each of `--warm-steps`
-(`NerfReconstructor(warm_start_steps=...)`, the path the benchmark's `--nerf-warm-start-steps`
-takes). Both are scored by the benchmark's depth RMSE over workspace pixels; the time ratio and
-the RMSE ratio are taken against from-scratch on the same observation.
+For each seeded scene this script runs a chain of `--grasps` ground-truth oracle grasps (so the
+scene changes as it does in a round) and reconstructs every observation after the first:
 
-    python -m benchmarks.nerf_warm_start --scenes pile packed --seeds 3 --warm-steps 100 150
+- `scratch`: from scratch with the preset's steps (the paper);
+- `warm`: warm-started from the same variant's previous reconstruction with each of
+  `--warm-steps` (`NerfReconstructor(warm_start_steps=...)`, the path the benchmark's
+  `--nerf-warm-start-steps` takes), with part of each batch drawn from the pixels where the
+  previous model disagrees with the new views (`TrainerConfig.change_focus_fraction`);
+- `warm-uniform`: the same with uniform rays only (`change_focus_fraction=0`).
+
+Each observation is scored by the benchmark's depth RMSE over workspace pixels and by whether
+the grasp the agent would execute on its cloud (the benchmark's detector and selection) closes
+on nothing: no true object surface point lies between its fingers. A warm start that keeps a
+lifted object's ghost proposes grasps on it. Time and RMSE ratios are taken against `scratch`
+on the same observation.
+
+    python -m benchmarks.nerf_warm_start --scenes pile packed --seeds 3 --grasps 3
 
 Rows go to benchmarks/results/<--name>.{json,md} (default nerf_warm_start).
 """
@@ -18,7 +26,8 @@ Rows go to benchmarks/results/<--name>.{json,md} (default nerf_warm_start).
 from __future__ import annotations
 
 import argparse
-import time
+import dataclasses
+from collections import defaultdict
 
 import gymnasium as gym
 import numpy as np
@@ -26,36 +35,80 @@ import torch
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import RESULTS_DIR, write_results
-from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND
+from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
 from rgbgrasp_agent.nerf import preset
 from rgbgrasp_agent.policy import make_agent
 from rgbgrasp_agent.reconstruction import reconstruction_depth_rmse
+from rgbgrasp_agent.reconstruction.base import fuse_depth_maps
 from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
 
 
-def timed_rmse(reconstructor, obs, info, workspace, stride: int) -> tuple[float, float]:
-    """(seconds to reconstruct, depth RMSE in metres) of one observation."""
-    t0 = time.perf_counter()
-    rec = reconstructor.reconstruct(obs)
-    seconds = time.perf_counter() - t0
-    rmse = reconstruction_depth_rmse(
-        rec, info["gt_depth"], obs["cam2world_cv"], obs["intrinsic_cv"], workspace, stride
+def object_surface(obs: dict, info: dict) -> np.ndarray:
+    """(N, 3) world points of every view's ground-truth depth on scene objects."""
+    depth = {
+        i: np.where(seg > 0, d, 0.0)
+        for i, (d, seg) in enumerate(zip(info["gt_depth"], info["gt_segmentation"], strict=True))
+    }
+    return fuse_depth_maps(depth, obs["cam2world_cv"], obs["intrinsic_cv"])
+
+
+def closes_on_nothing(grasp, objects: np.ndarray) -> bool:
+    """Whether no object point lies in the closing region of `grasp`: between the fingers
+    (|y| < width / 2), within 1 cm of the closing plane (|x|) and 2 cm along the approach (|z|)
+    of the TCP frame."""
+    local = (objects - grasp.T_world_tcp[:3, 3]) @ grasp.T_world_tcp[:3, :3]
+    inside = (
+        (np.abs(local[:, 1]) < grasp.width / 2)
+        & (np.abs(local[:, 0]) < 0.01)
+        & (np.abs(local[:, 2]) < 0.02)
     )
-    return seconds, float(rmse)
+    return not inside.any()
+
+
+def score(agent, obs, info, workspace, stride: int) -> tuple[float, float, float]:
+    """(seconds to reconstruct, depth RMSE in metres, 1 if the agent's grasp closes on nothing
+    else 0; NaN when it finds no grasp) of one observation."""
+    plan = agent.plan(obs)
+    rmse = reconstruction_depth_rmse(
+        plan.reconstruction,
+        info["gt_depth"],
+        obs["cam2world_cv"],
+        obs["intrinsic_cv"],
+        workspace,
+        stride,
+    )
+    empty = (
+        np.nan
+        if plan.grasp is None
+        else float(closes_on_nothing(plan.grasp, object_surface(obs, info)))
+    )
+    return plan.timing["reconstruct_s"], float(rmse), empty
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--preset", default="rgbgrasp", help="NeRF preset of both runs")
+    parser.add_argument("--preset", default="rgbgrasp", help="NeRF preset of every run")
     parser.add_argument("--scenes", nargs="+", default=["pile", "packed"])
     parser.add_argument("--materials", default="mixed")
     parser.add_argument("--seeds", type=int, default=3, help="scenes per scene type (seeds 0..)")
-    parser.add_argument("--warm-steps", type=int, nargs="+", default=[100, 150])
+    parser.add_argument("--grasps", type=int, default=3, help="oracle grasps per scene")
+    parser.add_argument("--warm-steps", type=int, nargs="+", default=[100])
     parser.add_argument("--steps", type=int, default=None, help="from-scratch steps (preset's)")
     parser.add_argument("--rmse-stride", type=int, default=2)
     parser.add_argument("--name", default="nerf_warm_start", help="results file stem")
     args = parser.parse_args()
 
+    config = preset(args.preset)
+    uniform = dataclasses.replace(
+        config, trainer=dataclasses.replace(config.trainer, change_focus_fraction=0.0)
+    )
+    scratch_steps = args.steps or config.trainer.steps
+    runs = {"scratch": (config, None, scratch_steps)}
+    for w in args.warm_steps:
+        runs[f"warm {w}"] = (config, w, w)
+        runs[f"warm-uniform {w}"] = (uniform, w, w)
+
+    detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND)  # the benchmark's
     rows = []
     for scene in args.scenes:
         env = gym.make(
@@ -64,65 +117,70 @@ def main() -> None:
             object_set="test",
         )
         workspace = env.unwrapped.workspace
-        oracle = make_agent("gt-depth", workspace, detector_options={"hand": SIMULATED_PANDA_HAND})
-        per_seed = []  # (scratch s, scratch rmse, then s and rmse per warm-steps value)
+        oracle = make_agent("gt-depth", workspace, detector=detector)
+        scores = defaultdict(list)  # run -> [(s, rmse, ghosts)] per observation after the first
         for seed in range(args.seeds):
             torch.manual_seed(seed)
-            scratch = NerfReconstructor(args.preset, workspace, steps=args.steps)
-            warm = {
-                w: NerfReconstructor(args.preset, workspace, steps=args.steps, warm_start_steps=w)
-                for w in args.warm_steps
+            agents = {
+                run: make_agent(
+                    None,
+                    workspace,
+                    reconstructor=NerfReconstructor(
+                        cfg, workspace, steps=args.steps, warm_start_steps=w
+                    ),
+                    detector=detector,
+                )
+                for run, (cfg, w, _) in runs.items()
             }
             obs, info = env.reset(seed=seed)
-            t0 = time.perf_counter()
-            first = scratch.reconstruct(obs)
-            first_s = time.perf_counter() - t0
-            action = oracle.act(obs, info)
-            obs, _, terminated, _, info = env.step(action)
-            if terminated or action["no_grasp"]:
-                print(f"{scene} seed {seed}: the round ended after one step; skipped")
-                continue
-            line = [*timed_rmse(scratch, obs, info, workspace, args.rmse_stride)]
-            for rec in warm.values():
-                rec.continue_from(first)
-                line += timed_rmse(rec, obs, info, workspace, args.rmse_stride)
-            per_seed.append(line)
-            print(
-                f"{scene} seed {seed}: first {first_s:.1f} s | second from scratch "
-                f"{line[0]:.1f} s {1000 * line[1]:.1f} mm | "
-                + ", ".join(
-                    f"warm {w}: {line[2 + 2 * i]:.1f} s {1000 * line[3 + 2 * i]:.1f} mm"
-                    for i, w in enumerate(args.warm_steps)
-                ),
-                flush=True,
-            )
+            first = agents["scratch"].reconstructor.reconstruct(obs)
+            for agent in agents.values():
+                if agent.reconstructor.warm_start_steps is not None:
+                    agent.reconstructor.continue_from(first)
+            for grasp in range(args.grasps):
+                action = oracle.act(obs, info)
+                obs, _, terminated, _, info = env.step(action)
+                if terminated or action["no_grasp"]:
+                    print(f"{scene} seed {seed}: the round ended after {grasp + 1} grasps")
+                    break
+                line = []
+                for run, agent in agents.items():
+                    s = score(agent, obs, info, workspace, args.rmse_stride)
+                    scores[run].append(s)
+                    line.append(f"{run} {s[0]:.1f} s {1000 * s[1]:.1f} mm empty {s[2]:.0f}")
+                print(f"{scene} seed {seed} grasp {grasp + 1}: " + " | ".join(line), flush=True)
         env.close()
-        if not per_seed:
+        if not scores["scratch"]:
             continue
-        a = np.asarray(per_seed)
-        scratch_steps = args.steps or preset(args.preset).trainer.steps
-        runs = {"scratch": (scratch_steps, 0)}
-        runs.update({f"warm {w}": (w, 2 + 2 * i) for i, w in enumerate(args.warm_steps)})
-        for start, (steps, col) in runs.items():
+        base = np.asarray(scores["scratch"])
+        for run, (cfg, _, steps) in runs.items():
+            a = np.asarray(scores[run])
             rows.append(
                 {
                     "preset": args.preset,
                     "scene": scene,
                     "materials": args.materials,
-                    "start": start.split()[0],
+                    "start": run.split()[0],
                     "steps": steps,
-                    "scenes": len(a),
-                    "reconstruct_s": round(float(a[:, col].mean()), 3),
-                    "depth_rmse_m": round(float(a[:, col + 1].mean()), 6),
-                    "time_vs_scratch": round(float(np.mean(a[:, col] / a[:, 0])), 3),
-                    "rmse_vs_scratch": round(float(np.mean(a[:, col + 1] / a[:, 1])), 3),
+                    "change_focus_fraction": cfg.trainer.change_focus_fraction,
+                    "observations": len(a),
+                    "reconstruct_s": round(float(a[:, 0].mean()), 3),
+                    "depth_rmse_m": round(float(a[:, 1].mean()), 6),
+                    "grasps_on_nothing": round(float(np.nanmean(a[:, 2])), 3),
+                    "time_vs_scratch": round(float(np.mean(a[:, 0] / base[:, 0])), 3),
+                    "rmse_vs_scratch": round(float(np.mean(a[:, 1] / base[:, 1])), 3),
                 }
             )
     path = write_results(
         args.name,
         rows,
-        "NeRF warm start against from-scratch, second observation of a round",
+        "NeRF warm start against from-scratch over the observations of a round",
         RESULTS_DIR,
+        notes=(
+            "Means over the observations after the first of each scene (one per oracle grasp). "
+            "grasps_on_nothing: fraction of them whose selected grasp has no true object point "
+            "between its fingers (observations without a grasp left out)."
+        ),
     )
     print(path.with_suffix(".md").read_text())
 

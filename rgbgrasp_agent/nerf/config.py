@@ -111,6 +111,17 @@ class TrainerConfig:
     """``auto``: CUDA when present, else CPU."""
     num_threads: int | None = None
     """torch threads during training (None: leave torch's setting)."""
+    change_focus_fraction: float = 0.5
+    """Warm start only (``fit(init=...)``): this fraction of each batch's random rays is drawn
+    from the pixels where the initial model's colour disagrees with the new views, i.e. where
+    the scene changed. Uniform rays alone pass through a lifted object's old place so rarely
+    that a 100-step warm start kept it as a ghost, and grasps closed on it (measured on the
+    clutter benchmark's failures). 0 turns it off."""
+    change_threshold: float = 0.15
+    """Mean absolute colour difference (0-1 scale) above which a pixel counts as changed."""
+    change_stride: int = 4
+    """Pixel stride at which the initial model is rendered to find the changed pixels (each
+    rendered pixel stands for its stride x stride cell, grown by one cell)."""
 
 
 @dataclass(frozen=True)

@@ -89,9 +89,10 @@ class NerfTrainer:
         box: the NeRF's bounding box (``Box.around(workspace)`` for a tabletop workspace).
         prior: the monocular depth prior; needed when the config's rank weight is > 0.
         init: a model to warm-start from (e.g. the previous reconstruction of the round); it is
-            copied, not changed. Its occupancy grid (if any) starts over as all-occupied, and the
+            copied, not changed. Its occupancy grid (if any) starts over as all-occupied, the
             step-dependent schedules (learning rate, proposal annealing, rank ramp) start at
-            step 0 again.
+            step 0 again, and part of every batch is drawn from the pixels where it disagrees
+            with the views (``TrainerConfig.change_focus_fraction``).
     """
 
     def __init__(
@@ -143,6 +144,8 @@ class NerfTrainer:
             0, 3, dtype=torch.long, device=self.device
         )  # (M, 3) v,row,col
         self._ground_pixels = torch.zeros_like(self._box_pixels)  # rays that end on the table
+        self._changed_pixels = torch.zeros_like(self._box_pixels)  # warm start: scene changed
+        self._warm = init is not None
 
     @property
     def num_views(self) -> int:
@@ -179,6 +182,8 @@ class NerfTrainer:
         self._index_box_pixels(self.num_views - views.num_views)
         if self.step == 0:
             self._initialize_background()
+        if self._warm and self.config.trainer.change_focus_fraction > 0:
+            self._index_changed_pixels(self.num_views - views.num_views)
 
     def _index_box_pixels(self, first: int) -> None:
         """Remember the pixels of views first.. whose rays meet the box: the random rays of a batch
@@ -203,6 +208,33 @@ class NerfTrainer:
         self._box_pixels = torch.cat([self._box_pixels, *found], 0)
         self._ground_pixels = torch.cat([self._ground_pixels, *ground], 0)
 
+    @torch.no_grad()
+    def _index_changed_pixels(self, first: int) -> None:
+        """Remember the box pixels of views first.. where the model's rendered colour differs
+        from the view by more than `change_threshold`: a warm start's initial model shows the
+        previous scene, so these are where objects left or moved (see `change_focus_fraction`)."""
+        tc = self.config.trainer
+        s = tc.change_stride
+        self.model.eval()
+        for i in range(first, self.num_views):
+            mine = self._box_pixels[self._box_pixels[:, 0] == i]
+            cells = mine[(mine[:, 1] % s == 0) & (mine[:, 2] % s == 0)]  # one ray per cell
+            error = torch.empty(len(cells), device=self.device)
+            for c in torch.arange(len(cells), device=self.device).split(16384):
+                _, vv, uu = cells[c].unbind(-1)
+                o, d = camera_rays(self._poses[i], self._k, uu.float(), vv.float())
+                near, far, _ = intersect_box(o, d, self.box)
+                rgb = self.model.render_rays(o, d, near, far)["rgb"]
+                error[c] = (rgb - self._rgb[i, vv, uu]).abs().mean(-1)
+            changed = torch.zeros(
+                (self._hw[0] + s - 1) // s, (self._hw[1] + s - 1) // s, device=self.device
+            )
+            changed[cells[:, 1] // s, cells[:, 2] // s] = (error > tc.change_threshold).float()
+            # grow by one cell: a ghost's rim renders half-transparent, below the threshold
+            changed = torch.nn.functional.max_pool2d(changed[None, None], 3, 1, 1)[0, 0].bool()
+            keep = changed[mine[:, 1] // s, mine[:, 2] // s]
+            self._changed_pixels = torch.cat([self._changed_pixels, mine[keep]], 0)
+
     def _initialize_background(self) -> None:
         """Fit the background texture to the pixels of the views so far (before training)."""
         v, h, w = self._rgb.shape[:3]
@@ -218,7 +250,8 @@ class NerfTrainer:
         self.model.background.initialize(o, d, self._rgb[view, vv, uu])
 
     def _sample_batch(self) -> dict[str, torch.Tensor]:
-        """Random pixels over all views, plus the rank loss's local patches (last in the batch)."""
+        """Random pixels over all views (on a warm start, part of them from the changed pixels),
+        plus the rank loss's local patches (last in the batch)."""
         tc, lc = self.config.trainer, self.config.loss
         h, w = self._hw
         g, dev = self.generator, self.device
@@ -229,8 +262,15 @@ class NerfTrainer:
             raise RuntimeError(
                 "no pixel of the views sees the NeRF box: do the cameras look at it?"
             )
-        pick = torch.randint(0, len(self._box_pixels), (n_rand,), generator=g, device=dev)
-        view, vv, uu = self._box_pixels[pick].unbind(-1)
+        n_change = int(round(tc.change_focus_fraction * n_rand)) if len(self._changed_pixels) else 0
+        pick = torch.randint(
+            0, len(self._box_pixels), (n_rand - n_change,), generator=g, device=dev
+        )
+        pixels = self._box_pixels[pick]
+        if n_change:
+            pick = torch.randint(0, len(self._changed_pixels), (n_change,), generator=g, device=dev)
+            pixels = torch.cat([pixels, self._changed_pixels[pick]], 0)
+        view, vv, uu = pixels.unbind(-1)
         if use_rank:
             size = max(2, int(round(lc.rank_patch_fraction * h)))
             centre = torch.randint(
@@ -247,7 +287,13 @@ class NerfTrainer:
             uu = torch.cat([uu, (left + du).clamp(max=w - 1).reshape(-1)])
         target = self._rgb[view, vv, uu]  # (R, 3)
         o, d = camera_rays(self._poses[view], self._k, uu.float(), vv.float())
-        batch = {"origins": o, "dirs": d, "target": target, "n_rand": torch.tensor(n_rand)}
+        batch = {
+            "origins": o,
+            "dirs": d,
+            "target": target,
+            "n_rand": torch.tensor(n_rand),
+            "pixels": torch.stack([view, vv, uu], -1),  # (R, 3) view, row, column
+        }
         if use_rank:
             pri = self._prior[view[n_rand:], vv[n_rand:], uu[n_rand:]]
             batch["prior"] = pri

@@ -169,6 +169,52 @@ def test_warm_start_forgets_the_occupancy_grid(plane_scene_views, workspace):
     assert not tr.model.occupancy.mask.all()  # the previous model is left as it was
 
 
+def test_warm_start_draws_rays_where_the_scene_changed(workspace):
+    """A warm start from a model of a scene with a box, on views of the scene without it:
+    the pixels it calls changed are where the box was, and part of every batch comes from them
+    (uniform rays alone left a lifted object's ghost in the clutter benchmark)."""
+    from rgbgrasp_agent.nerf import synthetic
+
+    h, w = 48, 64
+    k = synthetic.intrinsics(w, h, fov_y_deg=52)
+    poses = synthetic.circle(np.array([0.45, 0.0, 0.0]), 8, 360, radius=0.2, height=0.6)
+    box = synthetic.SceneBox((0.45, 0.0, 0.04), (0.04, 0.04, 0.04), 0.3, (0.85, 0.1, 0.1))
+    before, depth_before = synthetic.render_views(synthetic.Scene(boxes=(box,)), poses, k, h, w)
+    after, depth_after = synthetic.render_views(synthetic.Scene(), poses, k, h, w)
+    cfg = _small("rgbgrasp-no-rank", rays=512, change_stride=2)
+    nerf_box = Box.around(workspace)
+    tr = NerfTrainer(cfg, nerf_box)
+    tr.add_views(before)
+    tr.train(120)
+
+    warm = NerfTrainer(cfg, nerf_box, init=tr.model)
+    warm.add_views(after)
+    changed = np.zeros((len(poses), h, w), bool)
+    v, r, c = warm._changed_pixels.numpy().T
+    changed[v, r, c] = True
+    moved = np.abs(depth_before - depth_after) > 0.01  # where the box was
+    # changed cells are grown by one cell (2 pixels here) around what the model got wrong
+    near_moved = torch.nn.functional.max_pool2d(
+        torch.as_tensor(moved[:, None], dtype=torch.float32), 7, 1, 3
+    )[:, 0].numpy() > 0
+    precision = (changed & near_moved).sum() / changed.sum()
+    recall = (changed & moved).sum() / moved.sum()
+    print(
+        f"changed pixels {changed.sum()}: on the old box {precision:.2f}, of it {recall:.2f}"
+    )
+    assert precision > 0.5 and recall > 0.6
+    bv, br, bc = warm._sample_batch()["pixels"].numpy().T  # no rank patches in this preset
+    assert len(bv) == 512 and changed[bv, br, bc].mean() >= 0.5
+
+    off = dataclasses.replace(
+        cfg, trainer=dataclasses.replace(cfg.trainer, change_focus_fraction=0)
+    )
+    cold = NerfTrainer(off, nerf_box, init=tr.model)
+    cold.add_views(after)
+    assert len(cold._changed_pixels) == 0
+    assert len(NerfTrainer(cfg, nerf_box)._changed_pixels) == 0  # no warm start, nothing to find
+
+
 def test_nan_in_training_is_a_clear_error(plane_scene_views, workspace):
     views, _ = plane_scene_views
     tr = NerfTrainer(_small("rgbgrasp-no-rank", rays=64), Box.around(workspace))
