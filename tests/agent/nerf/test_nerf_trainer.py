@@ -194,14 +194,15 @@ def test_warm_start_draws_rays_where_the_scene_changed(workspace):
     changed[v, r, c] = True
     moved = np.abs(depth_before - depth_after) > 0.01  # where the box was
     # changed cells are grown by one cell (2 pixels here) around what the model got wrong
-    near_moved = torch.nn.functional.max_pool2d(
-        torch.as_tensor(moved[:, None], dtype=torch.float32), 7, 1, 3
-    )[:, 0].numpy() > 0
+    near_moved = (
+        torch.nn.functional.max_pool2d(
+            torch.as_tensor(moved[:, None], dtype=torch.float32), 7, 1, 3
+        )[:, 0].numpy()
+        > 0
+    )
     precision = (changed & near_moved).sum() / changed.sum()
     recall = (changed & moved).sum() / moved.sum()
-    print(
-        f"changed pixels {changed.sum()}: on the old box {precision:.2f}, of it {recall:.2f}"
-    )
+    print(f"changed pixels {changed.sum()}: on the old box {precision:.2f}, of it {recall:.2f}")
     assert precision > 0.5 and recall > 0.6
     bv, br, bc = warm._sample_batch()["pixels"].numpy().T  # no rank patches in this preset
     assert len(bv) == 512 and changed[bv, br, bc].mean() >= 0.5
