@@ -14,8 +14,10 @@ counts once (the first directory given wins). Definitions, pooled over the round
 - depth RMSE: mean over the cell's reconstructions of each one's RMSE (metres);
 - reconstruct_s (reconstruction and its point cloud) and detect_s: means per decision.
 
-Besides `<name>.json` / `<name>.md` (`benchmarks.results_file`), it draws `<name>_sr_dr.png`
-(SR and DR per method, error bars CI95) and, for circular trajectories,
+Besides `<name>.json` / `<name>.md` (`benchmarks.results_file`), it writes
+`<name>_outcomes.{json,md}` (`outcomes`: how each cell's decisions ended, success or each
+failure reason, as fractions, split into a round's first decision and the later ones) and draws
+`<name>_sr_dr.png` (SR and DR per method, error bars CI95) and, for circular trajectories,
 `<name>_rmse_view_range.png` (depth RMSE against view range).
 """
 
@@ -143,6 +145,41 @@ def summarize(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
     return rows
 
 
+def outcome_label(attempt: dict) -> str:
+    """'success', the failure reason (e.g. 'nothing_grasped', 'approach_collision'), or for a
+    "no grasp" decision its reason prefixed 'no_grasp:'."""
+    outcome, reason = attempt["outcome"], attempt.get("failure_reason") or ""
+    if outcome == "success":
+        return "success"
+    if outcome == "no_grasp":
+        return f"no_grasp:{reason}" if reason else "no_grasp"
+    return reason or outcome
+
+
+def outcomes(attempts: Sequence[dict]) -> list[dict]:
+    """One row per (cell, decisions 'first' of a round or 'later'): the decision count and the
+    fraction of them that ended in each `outcome_label`. Later decisions reconstruct a scene
+    that lost objects, where a method that remembers the previous scene can go wrong."""
+    groups: dict[tuple, list[str]] = {}
+    for a in attempts:
+        which = "first" if a.get("attempt", 0) == 0 else "later"
+        groups.setdefault((*round_key(a)[:4], which), []).append(outcome_label(a))
+    labels = sorted({label for group in groups.values() for label in group})
+    labels.sort(key=lambda label: label != "success")  # success first, then alphabetical
+    rows = []
+    for key, group in groups.items():
+        row = dict(
+            zip(("method", "scene", "materials", "trajectory", "decisions"), key, strict=True)
+        )
+        row["count"] = len(group)
+        row.update({label: round(group.count(label) / len(group), 4) for label in labels})
+        rows.append(row)
+    rows.sort(
+        key=lambda r: (r["scene"], r["materials"], r["trajectory"], r["method"], r["decisions"])
+    )
+    return rows
+
+
 def write_plots(rows: Sequence[dict], out_dir: Path, stem: str = "clutter_removal") -> list[Path]:
     """PNG figures of `summarize` rows: SR and DR per method with CI95 error bars, one panel per
     (scene, materials, trajectory); and depth RMSE against view range for circular trajectories
@@ -210,6 +247,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         raise SystemExit("no committed rounds in " + ", ".join(map(str, args.run_dirs)))
     rows = summarize(rounds, attempts)
     path = write_results(args.name, rows, "Clutter removal", out_dir=args.out)
+    write_results(
+        f"{args.name}_outcomes",
+        outcomes(attempts),
+        "Clutter removal: how the decisions ended",
+        out_dir=args.out,
+        notes="Fractions of each row's decisions (count); `first`: the first decision of a "
+        "round, `later`: the others.",
+    )
     plots = write_plots(rows, args.out, args.name)
     print(path.with_suffix(".md").read_text())
     print("plots: " + ", ".join(map(str, plots)))

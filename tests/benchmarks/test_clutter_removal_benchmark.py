@@ -15,6 +15,7 @@ import pytest
 from benchmarks.clutter_removal import TIMING_KEYS, BenchmarkConfig, parse_args, run_benchmark
 from benchmarks.clutter_removal_report import (
     load_runs,
+    outcomes,
     ratio_ci95,
     read_jsonl,
     summarize,
@@ -151,7 +152,11 @@ def test_reader_matches_a_hand_computation(tmp_path: Path):
     rounds = [_round("m", 0, 5, 4, 5, 4), _round("m", 1, 5, 2, 3, 2)]
     attempts = [
         _decision("m", 0, "success", 0.010, 0.2),
-        _decision("m", 0, "failure", 0.030, 0.4),
+        {
+            **_decision("m", 0, "failure", 0.030, 0.4),
+            "attempt": 1,
+            "failure_reason": "nothing_grasped",
+        },
         _decision("m", 1, "no_grasp", 0.020, 0.3),
         _decision("m", 2, "success", 9.0, 9.0),  # round 2 never committed: ignored
     ]
@@ -172,6 +177,12 @@ def test_reader_matches_a_hand_computation(tmp_path: Path):
     assert row["success_rate_ci95"] == pytest.approx(1.96 * 0.0625, abs=1e-4)
     assert row["depth_rmse_m"] == pytest.approx(0.02)
     assert row["reconstruct_s"] == pytest.approx(1.5) and row["detect_s"] == pytest.approx(0.3)
+
+    first_of_round, later = outcomes(load_runs([first])[1])
+    assert (first_of_round["decisions"], first_of_round["count"]) == ("first", 2)
+    assert first_of_round["success"] == 0.5 and first_of_round["no_grasp"] == 0.5
+    assert (later["decisions"], later["count"]) == ("later", 1)
+    assert later["nothing_grasped"] == 1.0 and later["success"] == 0.0
 
     (pooled,) = summarize(*load_runs([first, second]))
     assert pooled["rounds"] == 3 and pooled["attempts"] == 12
