@@ -22,13 +22,14 @@ run() {  # run <dir> <benchmark arguments...>: start the run, or resume it if it
 # Table III-IV shape: every method on the approach trajectory, pile and packed, diffuse and mixed.
 run approach_rgbd --methods rgbd-single rgbd-fused gt-depth \
   --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20
-# NeRF attempts after the first of a round warm-start from the previous one for 100 steps
-# (benchmarks/results/nerf_warm_start.md: a third of the time, depth RMSE within +-20%).
+# The NeRF methods train from scratch on every observation, as the paper does. A warm start from
+# the round's previous NeRF (--nerf-warm-start-steps) takes a third of the time but changes the
+# method: with uniform rays a lifted object survived as a ghost that grasps closed on, and the
+# change-focused rays that remove it cost depth accuracy (benchmarks/results/nerf_warm_start.md).
 run approach_nerf --methods rgbgrasp rgbgrasp-no-rank instant-ngp \
-  --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20 \
-  --nerf-warm-start-steps 100
+  --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20
 # Table I-II shape: view ranges for the NeRF methods, mixed materials.
 run view_ranges --methods rgbgrasp instant-ngp --scenes pile packed --materials mixed \
-  --trajectories circular-90 circular-180 circular-360 --rounds 10 --nerf-warm-start-steps 100
+  --trajectories circular-90 circular-180 circular-360 --rounds 10
 
 python -m benchmarks.clutter_removal_report "$RUNS"/*/ --out benchmarks/results --name clutter_removal
