@@ -8,9 +8,9 @@ scene changes as it does in a round) and reconstructs every observation after th
 - `scratch`: from scratch with the preset's steps (the paper);
 - `warm`: warm-started from the same variant's previous reconstruction with each of
   `--warm-steps` (`NerfReconstructor(warm_start_steps=...)`, the path the benchmark's
-  `--nerf-warm-start-steps` takes), with part of each batch drawn from the pixels where the
-  previous model disagrees with the new views (`TrainerConfig.change_focus_fraction`);
-- `warm-uniform`: the same with uniform rays only (`change_focus_fraction=0`).
+  `--nerf-warm-start-steps` takes), uniform rays as the preset has them;
+- `warm-focus`: the same with half of each batch drawn from the pixels where the previous
+  model disagrees with the new views (`TrainerConfig.change_focus_fraction=0.5`).
 
 Each observation is scored by the benchmark's depth RMSE over workspace pixels and by whether
 the grasp the agent would execute on its cloud (the benchmark's detector and selection) closes
@@ -99,14 +99,14 @@ def main() -> None:
     args = parser.parse_args()
 
     config = preset(args.preset)
-    uniform = dataclasses.replace(
-        config, trainer=dataclasses.replace(config.trainer, change_focus_fraction=0.0)
+    focus = dataclasses.replace(
+        config, trainer=dataclasses.replace(config.trainer, change_focus_fraction=0.5)
     )
     scratch_steps = args.steps or config.trainer.steps
     runs = {"scratch": (config, None, scratch_steps)}
     for w in args.warm_steps:
         runs[f"warm {w}"] = (config, w, w)
-        runs[f"warm-uniform {w}"] = (uniform, w, w)
+        runs[f"warm-focus {w}"] = (focus, w, w)
 
     detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND)  # the benchmark's
     rows = []
@@ -162,7 +162,9 @@ def main() -> None:
                     "materials": args.materials,
                     "start": run.split()[0],
                     "steps": steps,
-                    "change_focus_fraction": cfg.trainer.change_focus_fraction,
+                    "change_focus_fraction": None
+                    if run == "scratch"
+                    else cfg.trainer.change_focus_fraction,
                     "observations": len(a),
                     "reconstruct_s": round(float(a[:, 0].mean()), 3),
                     "depth_rmse_m": round(float(a[:, 1].mean()), 6),

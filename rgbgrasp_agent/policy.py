@@ -33,9 +33,9 @@ for this project's simulator that is `SIMULATED_PANDA_HAND`)::
 
 The NeRF methods train from scratch on every observation, as the paper does; with
 `reconstructor_options={"warm_start_steps": 100}` each attempt after the first of a round
-continues from the previous NeRF for 100 steps instead, aiming half of its rays where the scene
-changed: a third of the time, at a somewhat higher depth error (`benchmarks/results/
-nerf_warm_start.md`; the clutter benchmark trains from scratch).
+continues from the previous NeRF for 100 steps instead: a third of the time, but a lifted
+object can survive as a ghost that grasps close on (`benchmarks/results/nerf_warm_start.md`;
+the clutter benchmark trains from scratch).
 
 Plugging in your own parts: a detector is anything with `detect(points, workspace) -> [Grasp]`
 (see `rgbgrasp_agent.grasping`), a reconstructor anything with `uses_ground_truth = False` and

@@ -111,14 +111,14 @@ class TrainerConfig:
     """``auto``: CUDA when present, else CPU."""
     num_threads: int | None = None
     """torch threads during training (None: leave torch's setting)."""
-    change_focus_fraction: float = 0.5
+    change_focus_fraction: float = 0.0
     """Warm start only (``fit(init=...)``): this fraction of each batch's random rays is drawn
     from the pixels where the initial model's colour disagrees with the new views, i.e. where
-    the scene changed. Uniform rays alone pass through a lifted object's old place so rarely
-    that a 100-step warm start kept it as a ghost, and grasps closed on it (18-39% of the
-    later grasps of a clutter round); with 0.5 no ghost was left at any of 7 such failures,
-    but the first warm attempt's depth RMSE rose by 1-10% (`rgbgrasp`) and 20-60%
-    (`instant-ngp`) over uniform rays. 0 turns it off."""
+    the scene changed. Off by default, an experiment that did not pay: with uniform rays a
+    100-step warm start kept a lifted object as a ghost that grasps closed on; with 0.5 no ghost
+    was left at 7 such failures replayed, but over 15 clutter rounds paired with uniform ones
+    the later grasps closed on nothing as often (25% against 18% for `rgbgrasp`) and the first
+    warm attempt's depth RMSE rose by 1-10% (`rgbgrasp`) and 20-60% (`instant-ngp`)."""
     change_threshold: float = 0.15
     """Mean absolute colour difference (0-1 scale) above which a pixel counts as changed."""
     change_stride: int = 4

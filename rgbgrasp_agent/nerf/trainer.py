@@ -91,8 +91,8 @@ class NerfTrainer:
         init: a model to warm-start from (e.g. the previous reconstruction of the round); it is
             copied, not changed. Its occupancy grid (if any) starts over as all-occupied, the
             step-dependent schedules (learning rate, proposal annealing, rank ramp) start at
-            step 0 again, and part of every batch is drawn from the pixels where it disagrees
-            with the views (``TrainerConfig.change_focus_fraction``).
+            step 0 again, and with ``TrainerConfig.change_focus_fraction`` > 0 part of every
+            batch is drawn from the pixels where it disagrees with the views.
     """
 
     def __init__(

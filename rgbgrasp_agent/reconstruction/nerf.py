@@ -120,12 +120,11 @@ class NerfReconstructor:
         warm_start_steps: None trains every observation from scratch (the paper). An int
             warm-starts each observation after the first of a round from the previous
             reconstruction and trains it this many steps: within a round the scene changes only
-            where an object was lifted, and half of each batch is drawn from the pixels where
-            the previous model disagrees with the new views (`TrainerConfig.
-            change_focus_fraction`; with uniform rays a lifted object survived 100 steps as a
-            ghost that grasps closed on). `reset()` (called by `GraspingAgent.reset` at the
-            start of a round) forgets the previous reconstruction;
-            `benchmarks/nerf_warm_start.py` measures it against from-scratch.
+            where an object was lifted. Beware: a lifted object can survive 100 steps as a
+            ghost that grasps close on (`TrainerConfig.change_focus_fraction` has what was
+            tried), which is why the clutter benchmark trains from scratch. `reset()` (called
+            by `GraspingAgent.reset` at the start of a round) forgets the previous
+            reconstruction; `benchmarks/nerf_warm_start.py` measures it against from-scratch.
     """
 
     uses_ground_truth = False

@@ -181,7 +181,7 @@ def test_warm_start_draws_rays_where_the_scene_changed(workspace):
     box = synthetic.SceneBox((0.45, 0.0, 0.04), (0.04, 0.04, 0.04), 0.3, (0.85, 0.1, 0.1))
     before, depth_before = synthetic.render_views(synthetic.Scene(boxes=(box,)), poses, k, h, w)
     after, depth_after = synthetic.render_views(synthetic.Scene(), poses, k, h, w)
-    cfg = _small("rgbgrasp-no-rank", rays=512, change_stride=2)
+    cfg = _small("rgbgrasp-no-rank", rays=512, change_stride=2, change_focus_fraction=0.5)
     nerf_box = Box.around(workspace)
     tr = NerfTrainer(cfg, nerf_box)
     tr.add_views(before)
