@@ -112,6 +112,10 @@ class NerfTrainer:
                 "use 'rgbgrasp-no-rank'"
             )
         tc = self.config.trainer
+        if not 0.0 <= tc.change_focus_fraction <= 1.0:
+            raise ValueError(
+                f"change_focus_fraction must lie in [0, 1], got {tc.change_focus_fraction}"
+            )
         self.device = resolve_device(tc.device)
         seed = tc.seed
         if init is not None:

@@ -214,6 +214,11 @@ def test_warm_start_draws_rays_where_the_scene_changed(workspace):
     cold.add_views(after)
     assert len(cold._changed_pixels) == 0
     assert len(NerfTrainer(cfg, nerf_box)._changed_pixels) == 0  # no warm start, nothing to find
+    bad = dataclasses.replace(
+        cfg, trainer=dataclasses.replace(cfg.trainer, change_focus_fraction=2)
+    )
+    with pytest.raises(ValueError, match="change_focus_fraction"):
+        NerfTrainer(bad, nerf_box)
 
 
 def test_nan_in_training_is_a_clear_error(plane_scene_views, workspace):
