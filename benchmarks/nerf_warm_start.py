@@ -118,7 +118,7 @@ def main() -> None:
         )
         workspace = env.unwrapped.workspace
         oracle = make_agent("gt-depth", workspace, detector=detector)
-        scores = defaultdict(list)  # run -> [(s, rmse, ghosts)] per observation after the first
+        scores = defaultdict(list)  # run -> [(s, rmse, on nothing)] per later observation
         for seed in range(args.seeds):
             torch.manual_seed(seed)
             agents = {

@@ -62,7 +62,6 @@ def _scene_xml(
         f'specular="{rng.uniform(0.0, 0.5):.2f}"/>',
     ]
     geoms = []
-    lo = lower
     for i in range(1, n + 1):
         material = cfg.materials if cfg.materials != "mixed" else rng.choice(MATERIALS)
         shape = rng.choice(_SHAPES)
@@ -76,7 +75,7 @@ def _scene_xml(
             )
         else:
             sz, hz = " ".join(f"{h:.4f}" for h in half), half[2]
-        xy = lo[:2] + rng.uniform(0.1, 0.9, 2) * size[:2]
+        xy = lower[:2] + rng.uniform(0.1, 0.9, 2) * size[:2]
         tilt = rng.uniform(-0.4, 0.4, 2) if rng.random() < 0.4 else np.zeros(2)
         euler = f"{tilt[0]:.3f} {tilt[1]:.3f} {rng.uniform(0, 2 * np.pi):.3f}"
         z = hz * (1.0 - 0.3 * rng.random()) + (0.0 if rng.random() < 0.8 else rng.uniform(0, 0.08))
@@ -140,6 +139,7 @@ class SyntheticSceneRenderer:
         self.config = config or SyntheticSceneConfig()
         self.lower, upper = workspace_bounds(workspace)
         self.size = upper - self.lower
+        self.table_center = self.lower + np.array([0.5, 0.5, 0.0]) * self.size
 
     def render_scene(self, seed: int, num_views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One random scene from `num_views` random cameras.
@@ -167,8 +167,7 @@ class SyntheticSceneRenderer:
             for _ in range(num_views):
                 cam = mujoco.MjvCamera()
                 cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-                table_center = self.lower + np.array([0.5, 0.5, 0.0]) * self.size
-                target = table_center + np.array(
+                target = self.table_center + np.array(
                     [*rng.uniform(-0.1, 0.1, 2), rng.uniform(0.0, 0.06)]
                 )
                 cam.lookat[:] = target
