@@ -101,6 +101,33 @@ class BenchmarkConfig:
 # -- one round ----------------------------------------------------------------------------------
 
 
+def make_env(
+    config: BenchmarkConfig,
+    scene: str,
+    materials: str,
+    trajectory: str,
+    render_mode: str | None = None,
+):
+    """The environment of one cell, as the benchmark builds it (sensor depth on, for the RGB-D
+    methods); `render_mode="rgb_array"` adds the overview camera and changes nothing else."""
+    import gymnasium as gym
+
+    import rgbgrasp_env  # noqa: F401  (registers the environments)
+
+    return gym.make(
+        "RGBGrasp/Packed-v0" if scene == "packed" else "RGBGrasp/Pile-v0",
+        num_objects=config.num_objects,
+        materials=materials,
+        trajectory=trajectory,
+        num_views=config.num_views,
+        image_size=tuple(config.image_size),
+        robot=config.robot,
+        sensor_depth=True,
+        object_set=config.object_set,
+        render_mode=render_mode,
+    )
+
+
 class RoundRunner:
     """Builds environments and agents on first use and runs rounds with them (one per process)."""
 
@@ -113,22 +140,7 @@ class RoundRunner:
     def _env(self, scene: str, materials: str, trajectory: str):
         key = (scene, materials, trajectory)
         if key not in self._envs:
-            import gymnasium as gym
-
-            import rgbgrasp_env  # noqa: F401  (registers the environments)
-
-            c = self.config
-            self._envs[key] = gym.make(
-                "RGBGrasp/Packed-v0" if scene == "packed" else "RGBGrasp/Pile-v0",
-                num_objects=c.num_objects,
-                materials=materials,
-                trajectory=trajectory,
-                num_views=c.num_views,
-                image_size=tuple(c.image_size),
-                robot=c.robot,
-                sensor_depth=True,
-                object_set=c.object_set,
-            )
+            self._envs[key] = make_env(self.config, scene, materials, trajectory)
         return self._envs[key]
 
     def _agent(self, method: str, workspace: Any):
