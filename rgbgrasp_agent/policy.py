@@ -224,6 +224,86 @@ class GraspingAgent:
         return self.plan(obs, info).action
 
 
+class VectorAgents:
+    """Agents for a Gymnasium vector environment (`gym.make_vec`): one agent per
+    sub-environment, acting on the batched observations.
+
+    Each sub-environment has its own agent, so parts that keep state from one attempt to the
+    next (a warm-started NeRF) keep it per round. Written for the vector environments' default
+    autoreset (`AutoresetMode.NEXT_STEP`): the step after a sub-environment's round ended resets
+    it and ignores its action, so pass that step's `ended` and the agent of such a
+    sub-environment is reset instead of planning::
+
+        envs = gym.make_vec("RGBGrasp/Pile-v0", num_envs=2, sensor_depth=True)
+        workspace = rgbgrasp_env.Workspace()  # the environments' default
+        agents = VectorAgents([
+            make_agent("rgbd-fused", workspace,
+                       detector=make_detector("antipodal", hand=SIMULATED_PANDA_HAND))
+            for _ in range(2)
+        ])
+        obs, info = envs.reset(seed=0)
+        ended = np.zeros(2, bool)
+        for _ in range(10):
+            obs, reward, terminated, truncated, info = envs.step(agents.act(obs, info, ended))
+            ended = terminated | truncated
+    """
+
+    def __init__(self, agents: Sequence[GraspingAgent]) -> None:
+        if not agents:
+            raise ValueError("VectorAgents needs one agent per sub-environment, got none")
+        if len({id(a) for a in agents}) != len(agents):
+            raise ValueError("give each sub-environment its own agent object")
+        self.agents = list(agents)
+        self.last_plans: list[Plan | None] = [None] * len(self.agents)
+        """The plan of each sub-environment at the last `act` (None where it was reset)."""
+
+    def act(
+        self,
+        obs: Mapping[str, np.ndarray],
+        info: Mapping[str, Any] | None = None,
+        ended: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray]:
+        """The batched action for batched `obs` (every array with a leading sub-environment
+        axis); `info` the vector env's info (read only by a ground-truth oracle); `ended` (N,)
+        bool, the previous step's `terminated | truncated`."""
+        n = len(self.agents)
+        sizes = {k: len(v) for k, v in obs.items()}
+        if set(sizes.values()) != {n}:
+            raise ValueError(f"observations must be batched over {n} sub-environments: {sizes}")
+        ended = np.zeros(n, bool) if ended is None else np.asarray(ended, bool).reshape(-1)
+        if ended.shape != (n,):
+            raise ValueError(
+                f"ended must have one entry per sub-environment ({n}), got {ended.shape}"
+            )
+        actions = []
+        for i, agent in enumerate(self.agents):
+            if ended[i]:
+                agent.reset()
+                self.last_plans[i] = None
+                actions.append(no_grasp_action())
+                continue
+            sub_info = None
+            if info is not None and agent.uses_ground_truth:
+                sub_info = _sub_environment(info, i)
+            self.last_plans[i] = agent.plan(_sub_environment(obs, i), sub_info)
+            actions.append(self.last_plans[i].action)
+        return {
+            "grasp_pose": np.stack([np.asarray(a["grasp_pose"], float) for a in actions]),
+            "width": np.stack([np.asarray(a["width"], float).reshape(1) for a in actions]),
+            "no_grasp": np.array([int(a["no_grasp"]) for a in actions]),
+        }
+
+
+def _sub_environment(batch: Mapping[str, Any], i: int) -> dict[str, Any]:
+    """Entry i of a vector env's observation or info (nested dicts too; the info's `_key`
+    masks left out)."""
+    return {
+        k: _sub_environment(v, i) if isinstance(v, Mapping) else v[i]
+        for k, v in batch.items()
+        if not k.startswith("_")
+    }
+
+
 @dataclass(frozen=True)
 class Method:
     """A named method: which reconstructor, built with which options."""

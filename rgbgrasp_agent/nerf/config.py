@@ -9,7 +9,8 @@ Presets (the methods the benchmark compares, sized for a 2-core CPU, see benchma
 - ``rgbgrasp``: hash grid + one proposal field + depth rank loss against the monocular prior;
 - ``rgbgrasp-no-rank``: the same without the rank loss (the paper's ablation);
 - ``instant-ngp``: the same hash grid with uniform samples that an occupancy grid prunes, no
-  proposal field, no prior (the paper's Instant-NGP baseline).
+  proposal field, no prior (the paper's Instant-NGP baseline; within 300 steps its grid prunes
+  almost nothing, see the preset's comment).
 """
 
 from __future__ import annotations
@@ -178,7 +179,13 @@ def _presets() -> dict[str, NerfConfig]:
         name="instant-ngp",
         # The grid culls from step 128 at opacity 0.001 (env pile seed 0, mixed, 300 steps): culling
         # from step 64 at 0.005 removed surfaces the field had not yet made dense, and the depth
-        # RMSE ended at 268 mm instead of 37 mm.
+        # RMSE ended at 268 mm instead of 37 mm. At this threshold the grid in fact culls almost
+        # nothing within 300 steps (occupied share 0.99-1.0 on that scene and on a synthetic one:
+        # the median cell holds a density of 0.3 per unit, 5x the threshold), so this baseline
+        # costs what dense uniform sampling costs (~3.7x the rgbgrasp step). Culling harder from
+        # step 128 cost accuracy (same scene, depth RMSE at stride 4, median estimate): opacity
+        # 0.001 12.6 mm; 0.01 256 mm (floaters, 81% occupied); 0.03 260 mm; 0.1 30 mm (60%).
+        # Three hundred steps are too few for the grid to separate empty space from surfaces.
         sampler=SamplerConfig(
             kind="occupancy",
             proposal_fields=(),
