@@ -1,24 +1,23 @@
 """Speed of the NeRF parts on this machine: hash-grid kernel vs PyTorch, MLP precision, step time.
 
-    python benchmarks/nerf_speed.py --threads 2
+    python -m benchmarks.nerf_speed --threads 2
 
-Prints a JSON object and writes it to ``benchmarks/results/nerf_speed.json``. Numbers on a shared
-CPU vary by +-25% or more; compare rows from one run only.
+Writes ``benchmarks/results/nerf_speed.{json,md}``, one row per comparison: a variant against
+its baseline measured in the same run (``ratio`` = variant / baseline; rates in million points
+per second forward + backward, step times in seconds). Numbers on a shared CPU vary by +-25% or
+more; compare rows from one run only.
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
-import platform
-import sys
+import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from benchmarks.results_file import write_results
 from rgbgrasp_agent.nerf import NerfTrainer, synthetic
 from rgbgrasp_agent.nerf.encodings import HashEncoding, HashGridConfig, load_kernel
 from rgbgrasp_agent.nerf.fields import FieldConfig, NerfField
@@ -40,8 +39,7 @@ def best_of(fn, repeats: int) -> float:
 
 
 def encoding_rate(cfg: HashGridConfig, backend: str, n: int, repeats: int) -> float:
-    import dataclasses
-
+    """Points per second through the encoding, forward and backward."""
     enc = HashEncoding(dataclasses.replace(cfg, backend=backend))
     x = torch.rand(n, 3)
 
@@ -54,6 +52,7 @@ def encoding_rate(cfg: HashGridConfig, backend: str, n: int, repeats: int) -> fl
 
 
 def mlp_rate(dtype: str, n: int, repeats: int) -> float:
+    """Points per second through the field's MLPs (tiny grid), forward and backward."""
     cfg = FieldConfig(
         grid=HashGridConfig(num_levels=12, log2_hashmap_size=10, max_resolution=16), mlp_dtype=dtype
     )
@@ -70,26 +69,47 @@ def mlp_rate(dtype: str, n: int, repeats: int) -> float:
     return n / best_of(run, repeats)
 
 
+def step_seconds(preset: str, steps: int) -> float:
+    """Median seconds of one training step of a preset on 12 synthetic 240x320 views, timed
+    after the occupancy grid's warm-up (so culling is on for `instant-ngp`)."""
+    h, w = 240, 320
+    k = synthetic.intrinsics(w, h, 50)
+    poses = synthetic.approach_arc(np.array([0.45, 0.0, 0.0]), 12)
+    views, depth = synthetic.render_views(synthetic.random_scene(0, 5), poses, k, h, w)
+    lut = {views.rgb[i].tobytes(): depth[i] for i in range(12)}
+    prior = lambda rgb: np.sqrt(np.maximum(lut[rgb.tobytes()], 1e-3)).astype(np.float32)  # noqa: E731
+    trainer = NerfTrainer(preset, Box.around(DefaultWorkspace()), prior)
+    trainer.add_views(views)
+    sampler = trainer.config.sampler
+    warmup = sampler.occupancy_warmup_steps + 1 if sampler.kind == "occupancy" else 3
+    trainer.train(warmup)
+    return float(np.median([log.seconds for log in trainer.train(steps)]))
+
+
+def _row(measure, setting, baseline, variant, unit, baseline_value, variant_value) -> dict:
+    return {
+        "measure": measure,
+        "setting": setting,
+        "baseline": baseline,
+        "variant": variant,
+        "unit": unit,
+        "baseline_value": round(baseline_value, 4),
+        "variant_value": round(variant_value, 4),
+        "ratio": round(variant_value / baseline_value, 3),
+    }
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--points", type=int, default=2**18)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps", type=int, default=20, help="training steps timed per preset")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "nerf_speed.json"))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    t = time.perf_counter()
-    kernel = load_kernel()
-    result: dict = {
-        "command": "python " + " ".join(sys.argv),
-        "machine": f"{platform.processor() or platform.machine()}, torch {torch.__version__}, "
-        f"{args.threads} threads",
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "kernel_load_s": time.perf_counter() - t,
-        "kernel": kernel is not None,
-        "encoding_mpts_per_s_fwd_bwd": [],
-    }
+    if load_kernel() is None:
+        raise SystemExit("the C++ hash-grid kernel did not build; there is nothing to compare")
+    rows = []
     sizes = {
         "rgbgrasp (12 levels, 2^17, finest 256)": HashGridConfig(),
         "nerfacto default (16 levels, 2^19, finest 2048)": HashGridConfig(
@@ -100,34 +120,45 @@ def main() -> None:
         ),
     }
     for name, cfg in sizes.items():
-        row = {"grid": name, "torch": encoding_rate(cfg, "torch", args.points, args.repeats) / 1e6}
-        if kernel is not None:
-            row["cpp"] = encoding_rate(cfg, "cpp", args.points, args.repeats) / 1e6
-            row["speedup"] = row["cpp"] / row["torch"]
-        result["encoding_mpts_per_s_fwd_bwd"].append(row)
-        print(json.dumps(row), flush=True)
-    result["mlp_mpts_per_s_fwd_bwd"] = {
-        dt: mlp_rate(dt, 2**16, args.repeats) / 1e6 for dt in ("float32", "bfloat16")
-    }
-    print(json.dumps(result["mlp_mpts_per_s_fwd_bwd"]), flush=True)
-
-    h, w = 240, 320
-    k = synthetic.intrinsics(w, h, 50)
-    poses = synthetic.approach_arc(np.array([0.45, 0.0, 0.0]), 12)
-    views, depth = synthetic.render_views(synthetic.random_scene(0, 5), poses, k, h, w)
-    lut = {views.rgb[i].tobytes(): depth[i] for i in range(12)}
-    prior = lambda rgb: np.sqrt(np.maximum(lut[rgb.tobytes()], 1e-3)).astype(np.float32)  # noqa: E731
-    result["step_s"] = {}
-    for name in ("rgbgrasp", "rgbgrasp-no-rank", "instant-ngp"):
-        tr = NerfTrainer(name, Box.around(DefaultWorkspace()), prior)
-        tr.add_views(views)
-        tr.train(80 if name == "instant-ngp" else 3)  # past the occupancy warm-up
-        logs = tr.train(args.steps)
-        result["step_s"][name] = float(np.median([log.seconds for log in logs]))
-    print(json.dumps(result["step_s"]), flush=True)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
+        torch_rate = encoding_rate(cfg, "torch", args.points, args.repeats) / 1e6
+        cpp_rate = encoding_rate(cfg, "cpp", args.points, args.repeats) / 1e6
+        rows.append(
+            _row("hash encoding", name, "pytorch", "c++ kernel", "Mpts/s", torch_rate, cpp_rate)
+        )
+        print(rows[-1], flush=True)
+    f32, bf16 = (mlp_rate(dt, 2**16, args.repeats) / 1e6 for dt in ("float32", "bfloat16"))
+    rows.append(
+        _row(
+            "field MLPs",
+            f"hidden {FieldConfig().hidden_dim}",
+            "float32",
+            "bfloat16",
+            "Mpts/s",
+            f32,
+            bf16,
+        )
+    )
+    print(rows[-1], flush=True)
+    base = step_seconds("rgbgrasp", args.steps)
+    for name in ("rgbgrasp-no-rank", "instant-ngp"):
+        rows.append(
+            _row(
+                "training step",
+                "2048 rays",
+                "rgbgrasp",
+                name,
+                "s",
+                base,
+                step_seconds(name, args.steps),
+            )
+        )
+        print(rows[-1], flush=True)
+    write_results(
+        "nerf_speed",
+        rows,
+        "NeRF speed",
+        notes=f"torch {torch.__version__}, {args.threads} threads; ratio = variant / baseline.",
+    )
 
 
 if __name__ == "__main__":

@@ -182,9 +182,10 @@ def _presets() -> dict[str, NerfConfig]:
         # RMSE ended at 268 mm instead of 37 mm. At this threshold the grid in fact culls almost
         # nothing within 300 steps (occupied share 0.99-1.0 on that scene and on a synthetic one:
         # the median cell holds a density of 0.3 per unit, 5x the threshold), so this baseline
-        # costs what dense uniform sampling costs (~3.7x the rgbgrasp step). Culling harder from
-        # step 128 cost accuracy (same scene, depth RMSE at stride 4, median estimate): opacity
-        # 0.001 12.6 mm; 0.01 256 mm (floaters, 81% occupied); 0.03 260 mm; 0.1 30 mm (60%).
+        # costs what dense uniform sampling costs (3.5x the rgbgrasp step, nerf_speed.md).
+        # Culling harder from step 128 cost accuracy (same scene, depth RMSE at stride 4, median
+        # estimate): opacity 0.001 12.6 mm; 0.01 256 mm (floaters, 81% occupied); 0.03 260 mm;
+        # 0.1 30 mm (60% occupied).
         # Three hundred steps are too few for the grid to separate empty space from surfaces.
         sampler=SamplerConfig(
             kind="occupancy",
