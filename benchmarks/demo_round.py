@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from benchmarks.clutter_removal import BenchmarkConfig, RoundRunner, load_config, make_env
-from benchmarks.clutter_removal_report import read_jsonl
+from benchmarks.clutter_removal_report import read_jsonl, round_key
 from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, HandGeometry
 from rgbgrasp_agent.grasping.grasp import pose_from_position_quaternion
 from rgbgrasp_env.camera import look_at, project
@@ -123,10 +123,7 @@ def load_round(
     """The run's config and the attempt lines of one of its rounds, in order."""
     config = load_config(run_dir)
     key = (method, scene, materials, trajectory, round_index)
-    fields = ("method", "scene", "materials", "trajectory", "round")
-    lines = [
-        a for a in read_jsonl(run_dir / "attempts.jsonl") if tuple(a[f] for f in fields) == key
-    ]
+    lines = [a for a in read_jsonl(run_dir / "attempts.jsonl") if round_key(a) == key]
     if not lines:
         raise ValueError(
             f"{run_dir} has no attempts of round {round_index} of {method} / {scene} / "
