@@ -69,15 +69,21 @@ def mlp_rate(dtype: str, n: int, repeats: int) -> float:
     return n / best_of(run, repeats)
 
 
-def step_seconds(preset: str, steps: int) -> float:
-    """Median seconds of one training step of a preset on 12 synthetic 240x320 views, timed
-    after the occupancy grid's warm-up (so culling is on for `instant-ngp`)."""
+def training_views():
+    """12 synthetic 240x320 approach views and a prior from their true depth (for the rank
+    loss's cost, not its accuracy)."""
     h, w = 240, 320
     k = synthetic.intrinsics(w, h, 50)
     poses = synthetic.approach_arc(np.array([0.45, 0.0, 0.0]), 12)
     views, depth = synthetic.render_views(synthetic.random_scene(0, 5), poses, k, h, w)
     lut = {views.rgb[i].tobytes(): depth[i] for i in range(12)}
     prior = lambda rgb: np.sqrt(np.maximum(lut[rgb.tobytes()], 1e-3)).astype(np.float32)  # noqa: E731
+    return views, prior
+
+
+def step_seconds(preset: str, steps: int, views, prior) -> float:
+    """Median seconds of one training step of a preset on `views`, timed after the occupancy
+    grid's warm-up (so culling is on for `instant-ngp`)."""
     trainer = NerfTrainer(preset, Box.around(DefaultWorkspace()), prior)
     trainer.add_views(views)
     sampler = trainer.config.sampler
@@ -139,7 +145,8 @@ def main() -> None:
         )
     )
     print(rows[-1], flush=True)
-    base = step_seconds("rgbgrasp", args.steps)
+    views, prior = training_views()
+    base = step_seconds("rgbgrasp", args.steps, views, prior)
     for name in ("rgbgrasp-no-rank", "instant-ngp"):
         rows.append(
             _row(
@@ -149,7 +156,7 @@ def main() -> None:
                 name,
                 "s",
                 base,
-                step_seconds(name, args.steps),
+                step_seconds(name, args.steps, views, prior),
             )
         )
         print(rows[-1], flush=True)
