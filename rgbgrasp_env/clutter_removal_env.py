@@ -288,10 +288,13 @@ class ClutterRemovalEnv(gym.Env):
         return self._overview.render().copy()
 
     def close(self) -> None:
-        for r in (self._views, self._overview):
+        # Let go of the renderers before closing them: a close interrupted part-way (a SIGTERM
+        # inside eglDestroyContext) must not leave a half-freed context for the next close.
+        renderers = (self._views, self._overview)
+        self._views = self._overview = None
+        for r in renderers:
             if r is not None:
                 r.close()
-        self._views = self._overview = None
 
     # -- extras for evaluation and data generation -------------------------------------------
 
