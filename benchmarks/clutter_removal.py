@@ -315,13 +315,24 @@ def _worker(config: BenchmarkConfig, tasks: Any, events: Any, threads: int) -> N
 
 
 class Progress:
-    """Prints rounds done, running SR/DR over this session's rounds, and time left."""
+    """Prints rounds done, running SR/DR over this session's rounds, and time left.
 
-    def __init__(self, total: int, done_before: int) -> None:
-        self.total, self.done_before = total, done_before
+    `parallel` is how many rounds run at once. When one finishes, the others are on average
+    half-way through theirs; the time-left estimate counts that work, so it is not twice too
+    high early in a run with two workers.
+    """
+
+    def __init__(self, total: int, done_before: int, parallel: int = 1) -> None:
+        self.total, self.done_before, self.parallel = total, done_before, max(parallel, 1)
         self.done = 0
         self.successes = self.attempts = self.removed = self.objects = 0
         self.start = time.perf_counter()
+
+    def seconds_left(self, elapsed: float) -> float:
+        """Estimated seconds until all `total` rounds are done, after `elapsed` seconds."""
+        in_flight = min(self.parallel - 1, self.total - self.done)
+        work = self.done + 0.5 * in_flight
+        return (self.total - work) * elapsed / work
 
     def round(self, line: dict) -> None:
         self.done += 1
@@ -330,7 +341,6 @@ class Progress:
         self.removed += line["removed"]
         self.objects += line["objects"]
         elapsed = time.perf_counter() - self.start
-        left = (self.total - self.done) * elapsed / self.done
         sr = self.successes / max(self.attempts, 1)
         dr = self.removed / max(self.objects, 1)
         print(
@@ -338,7 +348,7 @@ class Progress:
             f"{line['method']} {line['scene']} {line['materials']} {line['trajectory']} "
             f"seed {line['seed']}: {line['successes']}/{line['attempts']} grasps, "
             f"{line['removed']}/{line['objects']} removed ({line['end']}) | running SR "
-            f"{100 * sr:.1f} DR {100 * dr:.1f} | {elapsed:.0f} s, ~{left:.0f} s left",
+            f"{sr:.0%} DR {dr:.0%} | {elapsed:.0f} s, ~{self.seconds_left(elapsed):.0f} s left",
             flush=True,
         )
 
@@ -383,7 +393,7 @@ def run_benchmark(
     if max_rounds is not None:
         todo = todo[:max_rounds]
     print(f"{run_dir}: {len(committed)} rounds done, {len(todo)} to run", flush=True)
-    log, progress, errors = RunLog(run_dir), Progress(len(todo), len(committed)), 0
+    log, progress, errors = RunLog(run_dir), Progress(len(todo), len(committed), workers), 0
 
     def handle(kind: str, record: dict) -> None:
         nonlocal errors

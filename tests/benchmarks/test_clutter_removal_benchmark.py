@@ -12,7 +12,13 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.clutter_removal import TIMING_KEYS, BenchmarkConfig, parse_args, run_benchmark
+from benchmarks.clutter_removal import (
+    TIMING_KEYS,
+    BenchmarkConfig,
+    Progress,
+    parse_args,
+    run_benchmark,
+)
 from benchmarks.clutter_removal_report import (
     load_runs,
     outcomes,
@@ -215,6 +221,19 @@ def test_a_copied_run_directory_resumes_with_nothing_to_do(reference_run: Path, 
     assert run_benchmark(TINY, copy) == 0
     assert run_benchmark(TINY, copy, workers=2) == 0  # no worker processes for no rounds
     assert _records(copy, "attempts") == _records(reference_run, "attempts")
+
+
+def test_time_left_counts_the_rounds_in_flight():
+    # Two workers: when the first round ends at 100 s the other counts as half done, so
+    # 1.5 rounds of work took 100 s and 8.5 remain (a serial run would say 900 s).
+    progress = Progress(total=10, done_before=0, parallel=2)
+    progress.done = 1
+    assert math.isclose(progress.seconds_left(100.0), 8.5 * 100.0 / 1.5)
+    serial = Progress(total=10, done_before=0)
+    serial.done = 1
+    assert math.isclose(serial.seconds_left(100.0), 900.0)
+    progress.done = 10  # the last round: nothing in flight, nothing left
+    assert progress.seconds_left(1000.0) == 0.0
 
 
 def test_command_line_builds_the_config_and_guards_resume(capsys):
