@@ -46,18 +46,32 @@ def invoked_command() -> str:
 def write_results(
     name: str, rows: Sequence[dict], title: str, out_dir: Path = RESULTS_DIR, notes: str = ""
 ) -> Path:
-    """Write `<name>.json` and `<name>.md` under `out_dir`; returns the JSON path."""
+    """Write `<name>.json` and `<name>.md` under `out_dir`; returns the JSON path.
+
+    When the JSON already there holds the same command, machine and rows, its date is kept:
+    rewriting a finished run's summary does not move the date the figures were measured on."""
     out_dir.mkdir(parents=True, exist_ok=True)
     result = {
         "command": invoked_command(),
         "machine": machine_description(),
         "date": datetime.date.today().isoformat(),
-        "rows": list(rows),
+        "rows": json.loads(json.dumps(list(rows))),  # as they read back: tuples become lists
     }
     path = out_dir / f"{name}.json"
+    result["date"] = _date_of_same_figures(path, result) or result["date"]
     path.write_text(json.dumps(result, indent=2) + "\n")
     (out_dir / f"{name}.md").write_text(markdown_table(result, title, notes))
     return path
+
+
+def _date_of_same_figures(path: Path, result: dict) -> str | None:
+    """The date in `path` if it holds `result`'s command, machine and rows, else None."""
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    same = all(stored.get(k) == result[k] for k in ("command", "machine", "rows"))
+    return stored.get("date") if same else None
 
 
 def markdown_table(result: dict, title: str, notes: str = "") -> str:
