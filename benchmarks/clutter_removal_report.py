@@ -16,7 +16,9 @@ counts once (the first directory given wins). Definitions, pooled over the round
 
 Besides `<name>.json` / `<name>.md` (`benchmarks.results_file`), it writes
 `<name>_outcomes.{json,md}` (`outcomes`: how each cell's decisions ended, success or each
-failure reason, as fractions, split into a round's first decision and the later ones) and draws
+failure reason, as fractions, split into a round's first decision and the later ones),
+`<name>_paired.{json,md}` (`paired_comparisons`: SR/DR differences between methods, and between
+view ranges, over the rounds they played on the same scenes, with paired 95 % half-widths) and draws
 `<name>_sr_dr.png` (SR and DR per method, error bars CI95) and, for circular trajectories,
 `<name>_rmse_view_range.png` (depth RMSE against view range).
 """
@@ -145,6 +147,81 @@ def summarize(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
     return rows
 
 
+def paired_ratio_difference(
+    a: Sequence[tuple[float, float]], b: Sequence[tuple[float, float]]
+) -> tuple[float | None, float | None]:
+    """sum(y_a) / sum(x_a) - sum(y_b) / sum(x_b) over paired rounds [(y, x), ...] (round i of
+    `a` played the scene of round i of `b`), and its 95 % half-width with the pairs as the
+    independent units: with pair i's linearised contribution
+    u_i = (y_ai - R_a x_ai) / mean(x_a) - (y_bi - R_b x_bi) / mean(x_b),
+    se = sqrt(sum u^2 / (n (n - 1))). Pairing removes the variance the two share through the
+    scene. (None, None) without denominators, a None half-width below two pairs."""
+    n = len(a)
+    if n != len(b):
+        raise ValueError(f"paired rounds differ in number: {n} and {len(b)}")
+    mean_xa, mean_xb = sum(x for _, x in a) / max(n, 1), sum(x for _, x in b) / max(n, 1)
+    if n == 0 or mean_xa <= 0 or mean_xb <= 0:
+        return None, None
+    ra = sum(y for y, _ in a) / (n * mean_xa)
+    rb = sum(y for y, _ in b) / (n * mean_xb)
+    if n < 2:
+        return ra - rb, None
+    u = [
+        (ya - ra * xa) / mean_xa - (yb - rb * xb) / mean_xb
+        for (ya, xa), (yb, xb) in zip(a, b, strict=True)
+    ]
+    return ra - rb, 1.96 * math.sqrt(sum(v * v for v in u) / (n * (n - 1)))
+
+
+def paired_comparisons(rounds: Sequence[dict], reference: str = "rgbgrasp") -> list[dict]:
+    """Differences a - b in SR and DR between cells that played the same scenes, paired by
+    scene seed: `reference` against every other method on the same scene, materials and
+    trajectory; and, per method, each circular view range against the widest one run. A
+    difference is significant at 95 % when its magnitude exceeds its half-width."""
+    cells: dict[CellKey, dict[int, dict]] = {}
+    for r in rounds:
+        cells.setdefault(round_key(r)[:4], {})[int(r["seed"])] = r
+    pairs = [
+        (cell, (method, *cell[1:]))
+        for cell in cells
+        if cell[0] == reference
+        for method in sorted({c[0] for c in cells if c[1:] == cell[1:] and c[0] != reference})
+    ]
+    for method, scene, materials in sorted({(c[0], c[1], c[2]) for c in cells}):
+        circular = sorted(
+            (int(c[3].split("-")[1]), c)
+            for c in cells
+            if c[:3] == (method, scene, materials) and c[3].startswith("circular-")
+        )
+        pairs += [(cell, circular[-1][1]) for _, cell in circular[:-1]]
+    rows = []
+    for cell_a, cell_b in pairs:
+        seeds = sorted(cells[cell_a].keys() & cells[cell_b].keys())
+        if not seeds:
+            continue
+        ra, rb = [cells[cell_a][s] for s in seeds], [cells[cell_b][s] for s in seeds]
+        row = {
+            "scene": cell_a[1],
+            "materials": cell_a[2],
+            "a_method": cell_a[0],
+            "a_trajectory": cell_a[3],
+            "b_method": cell_b[0],
+            "b_trajectory": cell_b[3],
+            "paired_rounds": len(seeds),
+        }
+        for rate, num, den in (
+            ("success_rate", "successes", "attempts"),
+            ("declutter_rate", "removed", "objects"),
+        ):
+            diff, ci95 = paired_ratio_difference(
+                [(r[num], r[den]) for r in ra], [(r[num], r[den]) for r in rb]
+            )
+            row[f"{rate}_diff"], row[f"{rate}_diff_ci95"] = _round4(diff), _round4(ci95)
+        rows.append(row)
+    rows.sort(key=lambda r: (r["scene"], r["materials"], r["a_trajectory"], r["b_method"]))
+    return rows
+
+
 def outcome_label(attempt: dict) -> str:
     """'success', the failure reason (e.g. 'nothing_grasped', 'approach_collision'), or for a
     "no grasp" decision its reason prefixed 'no_grasp:'."""
@@ -241,6 +318,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("run_dirs", nargs="+", type=Path, help="run directories to pool")
     parser.add_argument("--out", type=Path, default=RESULTS_DIR, help="where tables go")
     parser.add_argument("--name", default="clutter_removal", help="file stem of the tables")
+    parser.add_argument(
+        "--reference", default="rgbgrasp", help="method the paired table compares the others to"
+    )
     args = parser.parse_args(argv)
     rounds, attempts = load_runs(args.run_dirs)
     if not rounds:
@@ -254,6 +334,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         out_dir=args.out,
         notes="Fractions of each row's decisions (count); `first`: the first decision of a "
         "round, `later`: the others.",
+    )
+    write_results(
+        f"{args.name}_paired",
+        paired_comparisons(rounds, args.reference),
+        "Clutter removal: paired differences on the same scenes",
+        out_dir=args.out,
+        notes="Differences a - b of success and declutter rate (fractions) over the rounds both "
+        "cells played on the same seeded scene; a difference larger than its 95 % half-width "
+        "is significant (a normal approximation: optimistic below about ten paired rounds).",
     )
     plots = write_plots(rows, args.out, args.name)
     print(path.with_suffix(".md").read_text())

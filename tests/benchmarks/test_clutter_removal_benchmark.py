@@ -22,6 +22,8 @@ from benchmarks.clutter_removal import (
 from benchmarks.clutter_removal_report import (
     load_runs,
     outcomes,
+    paired_comparisons,
+    paired_ratio_difference,
     ratio_ci95,
     read_jsonl,
     summarize,
@@ -205,6 +207,45 @@ def test_reader_matches_a_hand_computation(tmp_path: Path):
     ]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in plots)
     assert math.isclose(ratio_ci95([1.0, 1.0], [2.0, 2.0]), 0.0)
+
+
+def test_paired_differences_match_a_hand_computation():
+    # rgbgrasp played seeds 0-2, the baseline 0-1: only the shared scenes count.
+    rounds = [
+        _round("rgbgrasp", 0, 5, 4, 5, 4),
+        _round("rgbgrasp", 1, 5, 3, 3, 2),
+        _round("rgbgrasp", 2, 5, 5, 5, 5),
+        _round("rgbd-fused", 0, 5, 3, 5, 3),
+        _round("rgbd-fused", 1, 5, 3, 4, 3),
+    ]
+    (row,) = paired_comparisons(rounds)
+    assert (row["a_method"], row["b_method"], row["paired_rounds"]) == ("rgbgrasp", "rgbd-fused", 2)
+    # SR 6/8 - 6/9; contributions (4 - 0.75 * 5) / 4 - (3 - 6/9 * 5) / 4.5 = 0.13657 and its
+    # negative, so se = sqrt(2 * 0.13657^2 / 2) = 0.13657.
+    assert row["success_rate_diff"] == pytest.approx(0.75 - 6 / 9, abs=1e-4)
+    assert row["success_rate_diff_ci95"] == pytest.approx(1.96 * 0.136574, abs=1e-4)
+    # DR 7/10 - 6/10; contributions (4 - 3.5) / 5 - (3 - 3) / 5 = 0.1 and -0.1.
+    assert row["declutter_rate_diff"] == pytest.approx(0.1, abs=1e-4)
+    assert row["declutter_rate_diff_ci95"] == pytest.approx(1.96 * 0.1, abs=1e-4)
+    # The same scenes played equally well: no difference, no spread.
+    assert paired_ratio_difference([(1, 2), (3, 4)], [(1, 2), (3, 4)]) == (0.0, 0.0)
+    assert paired_ratio_difference([(1, 2)], [(0, 2)]) == (0.5, None)
+    assert paired_ratio_difference([], []) == (None, None)
+    with pytest.raises(ValueError, match="differ in number"):
+        paired_ratio_difference([(1, 2)], [])
+
+    # View ranges: every circular range of a method against its widest one.
+    circular = [
+        {**_round("instant-ngp", i, 5, 5 - i, 5, 5 - i), "trajectory": f"circular-{d}"}
+        for d in (90, 180, 360)
+        for i in range(2)
+    ]
+    rows = paired_comparisons(circular, reference="rgbgrasp")
+    assert [(r["a_trajectory"], r["b_trajectory"]) for r in rows] == [
+        ("circular-180", "circular-360"),
+        ("circular-90", "circular-360"),
+    ]
+    assert all(r["success_rate_diff"] == 0.0 and r["paired_rounds"] == 2 for r in rows)
 
 
 def test_parallel_workers_give_the_serial_records(reference_run: Path, tmp_path: Path):
