@@ -14,7 +14,8 @@ counts once (the first directory given wins). Definitions, pooled over the round
 - depth RMSE: mean over the cell's reconstructions of each one's RMSE (metres);
 - reconstruct_s (reconstruction and its point cloud) and detect_s: means per decision.
 
-Besides `<name>.json` / `<name>.md` (`benchmarks.results_file`), it writes
+Besides `<name>.json` / `<name>.md` (`benchmarks.results_file`; the Markdown ends with the
+same figures in the paper's form, `paper_form_tables`), it writes
 `<name>_outcomes.{json,md}` (`outcomes`: how each cell's decisions ended, success or each
 failure reason, as fractions, split into a round's first decision and the later ones),
 `<name>_paired.{json,md}` (`paired_comparisons`: SR/DR differences between methods, and between
@@ -189,7 +190,7 @@ def paired_comparisons(rounds: Sequence[dict], reference: str = "rgbgrasp") -> l
     ]
     for method, scene, materials in sorted({(c[0], c[1], c[2]) for c in cells}):
         circular = sorted(
-            (int(c[3].split("-")[1]), c)
+            (_view_range(c[3]), c)
             for c in cells
             if c[:3] == (method, scene, materials) and c[3].startswith("circular-")
         )
@@ -218,7 +219,15 @@ def paired_comparisons(rounds: Sequence[dict], reference: str = "rgbgrasp") -> l
             )
             row[f"{rate}_diff"], row[f"{rate}_diff_ci95"] = _round4(diff), _round4(ci95)
         rows.append(row)
-    rows.sort(key=lambda r: (r["scene"], r["materials"], r["a_trajectory"], r["b_method"]))
+    rows.sort(
+        key=lambda r: (
+            r["scene"],
+            r["materials"],
+            _view_range(r["a_trajectory"]),
+            r["a_trajectory"],
+            r["b_method"],
+        )
+    )
     return rows
 
 
@@ -255,6 +264,69 @@ def outcomes(attempts: Sequence[dict]) -> list[dict]:
         key=lambda r: (r["scene"], r["materials"], r["trajectory"], r["method"], r["decisions"])
     )
     return rows
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.1f}"
+
+
+def _millimetres(value: float | None) -> str:
+    return "-" if value is None else f"{1000 * value:.1f}"
+
+
+def paper_form_tables(rows: Sequence[dict]) -> str:
+    """`summarize` rows as Markdown tables in the paper's form: one per trajectory, the
+    circular view ranges together (Tables I-II), a row per method and view range, SR and DR
+    in % and depth RMSE in mm per scene; each cell joins its materials with '/' (Table III's
+    diffuse/mixed), '-' where that cell was not run."""
+    from rgbgrasp_agent.policy import METHODS
+
+    def order(row: dict) -> tuple:
+        method = row["method"]
+        known = list(METHODS).index(method) if method in METHODS else len(METHODS)
+        return (known, method, _view_range(row["trajectory"]))
+
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        circular = r["trajectory"].startswith("circular-")
+        groups.setdefault("circular view ranges" if circular else r["trajectory"], []).append(r)
+    measures = (
+        ("rounds", "rounds", lambda n: "-" if n is None else str(n)),
+        ("SR", "success_rate", _percent),
+        ("DR", "declutter_rate", _percent),
+        ("RMSE", "depth_rmse_m", _millimetres),
+    )
+    tables = []
+    for title, group in sorted(groups.items(), key=lambda kv: kv[0].startswith("circular")):
+        scenes = sorted({r["scene"] for r in group})
+        materials = sorted({r["materials"] for r in group})
+        by_cell = {(r["method"], r["trajectory"], r["scene"], r["materials"]): r for r in group}
+        header = ["method", "trajectory"] + [f"{s} {m}" for s in scenes for m, _, _ in measures]
+        lines = [
+            f"### {title}: rounds, SR %, DR %, depth RMSE mm; each cell {'/'.join(materials)}",
+            "",
+            "| " + " | ".join(header) + " |",
+            "|" + "---|" * len(header),
+        ]
+        seen = set()
+        for row in sorted(group, key=order):
+            method, trajectory = row["method"], row["trajectory"]
+            if (method, trajectory) in seen:
+                continue
+            seen.add((method, trajectory))
+            cells = [method, trajectory]
+            for scene in scenes:
+                picked = [by_cell.get((method, trajectory, scene, m)) for m in materials]
+                for _, key, fmt in measures:
+                    cells.append("/".join(fmt(r[key] if r else None) for r in picked))
+            lines.append("| " + " | ".join(cells) + " |")
+        tables.append("\n".join(lines))
+    return "\n\n".join(tables)
+
+
+def _view_range(trajectory: str) -> int:
+    """Degrees of a 'circular-<deg>' trajectory; 0 for any other."""
+    return int(trajectory.split("-")[1]) if trajectory.startswith("circular-") else 0
 
 
 def write_plots(rows: Sequence[dict], out_dir: Path, stem: str = "clutter_removal") -> list[Path]:
@@ -298,7 +370,7 @@ def write_plots(rows: Sequence[dict], out_dir: Path, stem: str = "clutter_remova
         fig, ax = plt.subplots(figsize=(5, 3.6))
         for method in sorted({r["method"] for r in circular}):
             points = sorted(
-                (int(r["trajectory"].split("-")[1]), 1000 * r["depth_rmse_m"])
+                (_view_range(r["trajectory"]), 1000 * r["depth_rmse_m"])
                 for r in circular
                 if r["method"] == method
             )
@@ -326,7 +398,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     if not rounds:
         raise SystemExit("no committed rounds in " + ", ".join(map(str, args.run_dirs)))
     rows = summarize(rounds, attempts)
-    path = write_results(args.name, rows, "Clutter removal", out_dir=args.out)
+    path = write_results(
+        args.name,
+        rows,
+        "Clutter removal",
+        out_dir=args.out,
+        notes="## In the paper's form\n\n" + paper_form_tables(rows),
+    )
     write_results(
         f"{args.name}_outcomes",
         outcomes(attempts),

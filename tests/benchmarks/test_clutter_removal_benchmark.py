@@ -24,6 +24,7 @@ from benchmarks.clutter_removal_report import (
     outcomes,
     paired_comparisons,
     paired_ratio_difference,
+    paper_form_tables,
     ratio_ci95,
     read_jsonl,
     summarize,
@@ -200,6 +201,12 @@ def test_reader_matches_a_hand_computation(tmp_path: Path):
     circular = [
         {**pooled, "trajectory": f"circular-{d}", "depth_rmse_m": d / 1e5} for d in (90, 360)
     ]
+    approach, view_ranges = paper_form_tables([pooled, *circular]).split("\n\n###")
+    assert "each cell mixed" in approach
+    # The pooled cell: 3 rounds, SR 10/12, DR 10/14, RMSE the mean of 10, 30, 20 and 0 mm.
+    assert "| m | approach | 3 | 83.3 | 71.4 | 15.0 |" in approach
+    assert "| m | circular-90 | 3 | 83.3 | 71.4 | 0.9 |" in view_ranges
+    assert view_ranges.index("circular-90 |") < view_ranges.index("circular-360 |")
     plots = write_plots([pooled, *circular], tmp_path / "plots")
     assert [p.name for p in plots] == [
         "clutter_removal_sr_dr.png",
@@ -242,8 +249,8 @@ def test_paired_differences_match_a_hand_computation():
     ]
     rows = paired_comparisons(circular, reference="rgbgrasp")
     assert [(r["a_trajectory"], r["b_trajectory"]) for r in rows] == [
-        ("circular-180", "circular-360"),
         ("circular-90", "circular-360"),
+        ("circular-180", "circular-360"),
     ]
     assert all(r["success_rate_diff"] == 0.0 and r["paired_rounds"] == 2 for r in rows)
 
