@@ -281,10 +281,10 @@ def paper_form_tables(rows: Sequence[dict]) -> str:
     diffuse/mixed), '-' where that cell was not run."""
     from rgbgrasp_agent.policy import METHODS
 
-    def order(row: dict) -> tuple:
-        method = row["method"]
+    def order(method_trajectory: tuple[str, str]) -> tuple:
+        method, trajectory = method_trajectory
         known = list(METHODS).index(method) if method in METHODS else len(METHODS)
-        return (known, method, _view_range(row["trajectory"]))
+        return (known, method, _view_range(trajectory))
 
     groups: dict[str, list[dict]] = {}
     for r in rows:
@@ -308,12 +308,9 @@ def paper_form_tables(rows: Sequence[dict]) -> str:
             "| " + " | ".join(header) + " |",
             "|" + "---|" * len(header),
         ]
-        seen = set()
-        for row in sorted(group, key=order):
-            method, trajectory = row["method"], row["trajectory"]
-            if (method, trajectory) in seen:
-                continue
-            seen.add((method, trajectory))
+        for method, trajectory in sorted(
+            {(r["method"], r["trajectory"]) for r in group}, key=order
+        ):
             cells = [method, trajectory]
             for scene in scenes:
                 picked = [by_cell.get((method, trajectory, scene, m)) for m in materials]
