@@ -20,8 +20,9 @@ same figures in the paper's form, `paper_form_tables`), it writes
 failure reason, as fractions, split into a round's first decision and the later ones),
 `<name>_paired.{json,md}` (`paired_comparisons`: SR/DR differences between methods, and between
 view ranges, over the rounds they played on the same scenes, with paired 95 % half-widths) and draws
-`<name>_sr_dr.png` (SR and DR per method, error bars CI95) and, for circular trajectories,
-`<name>_rmse_view_range.png` (depth RMSE against view range).
+`<name>_sr_dr.png` (SR and DR per method, error bars CI95), `<name>_paired.png` (the paired
+differences) and, for circular trajectories, `<name>_rmse_view_range.png` (depth RMSE against
+view range).
 """
 
 from __future__ import annotations
@@ -326,10 +327,16 @@ def _view_range(trajectory: str) -> int:
     return int(trajectory.split("-")[1]) if trajectory.startswith("circular-") else 0
 
 
-def write_plots(rows: Sequence[dict], out_dir: Path, stem: str = "clutter_removal") -> list[Path]:
+def write_plots(
+    rows: Sequence[dict],
+    out_dir: Path,
+    stem: str = "clutter_removal",
+    paired: Sequence[dict] = (),
+) -> list[Path]:
     """PNG figures of `summarize` rows: SR and DR per method with CI95 error bars, one panel per
-    (scene, materials, trajectory); and depth RMSE against view range for circular trajectories
-    when there are some. Returns the paths written."""
+    (scene, materials, trajectory); depth RMSE against view range for circular trajectories
+    when there are some; and the `paired_comparisons` rows, when given, as differences with
+    their half-widths around zero. Returns the paths written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -379,7 +386,37 @@ def write_plots(rows: Sequence[dict], out_dir: Path, stem: str = "clutter_remova
         written.append(out_dir / f"{stem}_rmse_view_range.png")
         fig.savefig(written[-1], dpi=120)
         plt.close(fig)
+
+    if paired:
+        labels = [
+            f"{r['scene']} {r['materials']}: {_cell_label(r, 'a')} - {_cell_label(r, 'b')}"
+            for r in paired
+        ]
+        fig, axes = plt.subplots(
+            1, 2, figsize=(11, 1.2 + 0.28 * len(paired)), sharey=True, squeeze=False
+        )
+        for ax, (rate, label) in zip(
+            axes[0], (("success_rate", "SR"), ("declutter_rate", "DR")), strict=True
+        ):
+            y = range(len(paired))
+            values = [100 * (r[f"{rate}_diff"] or 0.0) for r in paired]
+            errors = [100 * (r[f"{rate}_diff_ci95"] or 0.0) for r in paired]
+            ax.errorbar(values, list(y), xerr=errors, fmt="o", capsize=3)
+            ax.axvline(0.0, color="grey", linewidth=0.8)
+            ax.set_xlabel(f"{label} difference, points (95 % CI, paired rounds)")
+        axes[0][0].set_yticks(list(range(len(paired))), labels)
+        axes[0][0].invert_yaxis()
+        fig.tight_layout()
+        written.append(out_dir / f"{stem}_paired.png")
+        fig.savefig(written[-1], dpi=120)
+        plt.close(fig)
     return written
+
+
+def _cell_label(row: dict, side: str) -> str:
+    """'method' or 'method trajectory' of side 'a' or 'b' of a `paired_comparisons` row."""
+    method, trajectory = row[f"{side}_method"], row[f"{side}_trajectory"]
+    return method if trajectory == "approach" else f"{method} {trajectory}"
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -410,16 +447,17 @@ def main(argv: Sequence[str] | None = None) -> None:
         notes="Fractions of each row's decisions (count); `first`: the first decision of a "
         "round, `later`: the others.",
     )
+    paired = paired_comparisons(rounds, args.reference)
     write_results(
         f"{args.name}_paired",
-        paired_comparisons(rounds, args.reference),
+        paired,
         "Clutter removal: paired differences on the same scenes",
         out_dir=args.out,
         notes="Differences a - b of success and declutter rate (fractions) over the rounds both "
         "cells played on the same seeded scene; a difference larger than its 95 % half-width "
         "is significant (a normal approximation: optimistic below about ten paired rounds).",
     )
-    plots = write_plots(rows, args.out, args.name)
+    plots = write_plots(rows, args.out, args.name, paired)
     print(path.with_suffix(".md").read_text())
     print("plots: " + ", ".join(map(str, plots)))
 

@@ -216,7 +216,7 @@ def test_reader_matches_a_hand_computation(tmp_path: Path):
     assert math.isclose(ratio_ci95([1.0, 1.0], [2.0, 2.0]), 0.0)
 
 
-def test_paired_differences_match_a_hand_computation():
+def test_paired_differences_match_a_hand_computation(tmp_path: Path):
     # rgbgrasp played seeds 0-2, the baseline 0-1: only the shared scenes count.
     rounds = [
         _round("rgbgrasp", 0, 5, 4, 5, 4),
@@ -253,6 +253,9 @@ def test_paired_differences_match_a_hand_computation():
         ("circular-180", "circular-360"),
     ]
     assert all(r["success_rate_diff"] == 0.0 and r["paired_rounds"] == 2 for r in rows)
+    summary = summarize(circular, [])
+    (plot,) = [p for p in write_plots(summary, tmp_path, paired=rows) if "paired" in p.name]
+    assert plot.name == "clutter_removal_paired.png" and plot.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_parallel_workers_give_the_serial_records(reference_run: Path, tmp_path: Path):
