@@ -1,7 +1,7 @@
 """The clutter-removal benchmark: N rounds per (method x scene x materials x trajectory), with the
 same seeded scenes for every method, logged to a run directory that survives crashes.
 
-    python -m benchmarks.clutter_removal --methods rgbd-single rgbd-fused gt-depth \\
+    python -m benchmarks.clutter_removal --methods rgbgrasp rgbd-single rgbd-fused gt-depth \\
         --scenes pile packed --materials diffuse mixed --rounds 20 --workers 2
     python -m benchmarks.clutter_removal --resume runs/clutter_removal/<run>   # after a crash
     python -m benchmarks.clutter_removal_report runs/clutter_removal/<run>     # tables only
@@ -17,8 +17,8 @@ The run directory holds:
   how it ended). A round counts only once its line is written: on `--resume`, committed rounds
   are skipped and the attempt lines of uncommitted ones are dropped, so nothing is lost or
   counted twice;
-- `summary.json` / `summary.md` / `summary_*.png`: the table and plots of
-  `benchmarks.clutter_removal_report`.
+- `summary.{json,md}`, `summary_outcomes.*`, `summary_paired.*`, `summary_*.png`: the tables
+  and plots of `benchmarks.clutter_removal_report.write_report`.
 
 Round r of every cell uses scene seed `seed + r`; the environment always simulates the depth
 sensor (it draws from the environment's random stream), so every method sees the same scenes.
@@ -56,8 +56,9 @@ TIMING_KEYS = ("timing", "wall_s")
 class BenchmarkConfig:
     """Everything that decides a benchmark's records (the worker count does not)."""
 
-    methods: tuple[str, ...] = ("rgbd-single", "rgbd-fused", "gt-depth")
-    """Methods of `rgbgrasp_agent.policy.METHODS` (NeRF ones: rgbgrasp-no-rank, instant-ngp)."""
+    methods: tuple[str, ...] = ("rgbgrasp", "rgbd-single", "rgbd-fused", "gt-depth")
+    """Methods of `rgbgrasp_agent.policy.METHODS`: rgbgrasp, rgbgrasp-no-rank, instant-ngp (the
+    NeRF ones, trained on every observation), rgbd-single, rgbd-fused, gt-depth (the oracle)."""
     scenes: tuple[str, ...] = ("pile", "packed")
     """Scene types: pile | packed."""
     materials: tuple[str, ...] = ("diffuse", "mixed")
@@ -535,15 +536,13 @@ def load_config(run_dir: Path) -> BenchmarkConfig:
 
 
 def write_summary(run_dir: Path) -> None:
-    """Write `summary.json` / `summary.md` of the run directory (committed rounds only)."""
-    from benchmarks.clutter_removal_report import load_runs, summarize, write_plots
-    from benchmarks.results_file import write_results
+    """Write the run directory's `summary*` tables and plots (committed rounds only; see
+    `benchmarks.clutter_removal_report.write_report`)."""
+    from benchmarks.clutter_removal_report import load_runs, write_report
 
     rounds, attempts = load_runs([run_dir])
     if rounds:
-        rows = summarize(rounds, attempts)
-        write_results("summary", rows, "Clutter removal", out_dir=run_dir)
-        write_plots(rows, run_dir, "summary")
+        write_report(rounds, attempts, run_dir, "summary")
 
 
 # -- command line -------------------------------------------------------------------------------

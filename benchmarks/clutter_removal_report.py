@@ -419,6 +419,47 @@ def _cell_label(row: dict, side: str) -> str:
     return method if trajectory == "approach" else f"{method} {trajectory}"
 
 
+def write_report(
+    rounds: Sequence[dict],
+    attempts: Sequence[dict],
+    out_dir: Path,
+    stem: str = "clutter_removal",
+    reference: str = "rgbgrasp",
+) -> tuple[Path, list[Path]]:
+    """Every table and plot of committed `rounds` / `attempts` under `out_dir`: `<stem>` (a row
+    per cell, then the paper's form), `<stem>_outcomes`, `<stem>_paired` (when `reference` has
+    something to be compared with) and the PNGs. Returns (the main table's JSON, the plots)."""
+    rows = summarize(rounds, attempts)
+    path = write_results(
+        stem,
+        rows,
+        "Clutter removal",
+        out_dir=out_dir,
+        notes="## In the paper's form\n\n" + paper_form_tables(rows),
+    )
+    write_results(
+        f"{stem}_outcomes",
+        outcomes(attempts),
+        "Clutter removal: how the decisions ended",
+        out_dir=out_dir,
+        notes="Fractions of each row's decisions (count); `first`: the first decision of a "
+        "round, `later`: the others.",
+    )
+    paired = paired_comparisons(rounds, reference)
+    if paired:
+        write_results(
+            f"{stem}_paired",
+            paired,
+            "Clutter removal: paired differences on the same scenes",
+            out_dir=out_dir,
+            notes="Differences a - b of success and declutter rate (fractions) over the rounds "
+            "both cells played on the same seeded scene; a difference larger than its 95 % "
+            "half-width is significant (a normal approximation: optimistic below about ten "
+            "paired rounds).",
+        )
+    return path, write_plots(rows, out_dir, stem, paired)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dirs", nargs="+", type=Path, help="run directories to pool")
@@ -431,33 +472,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     rounds, attempts = load_runs(args.run_dirs)
     if not rounds:
         raise SystemExit("no committed rounds in " + ", ".join(map(str, args.run_dirs)))
-    rows = summarize(rounds, attempts)
-    path = write_results(
-        args.name,
-        rows,
-        "Clutter removal",
-        out_dir=args.out,
-        notes="## In the paper's form\n\n" + paper_form_tables(rows),
-    )
-    write_results(
-        f"{args.name}_outcomes",
-        outcomes(attempts),
-        "Clutter removal: how the decisions ended",
-        out_dir=args.out,
-        notes="Fractions of each row's decisions (count); `first`: the first decision of a "
-        "round, `later`: the others.",
-    )
-    paired = paired_comparisons(rounds, args.reference)
-    write_results(
-        f"{args.name}_paired",
-        paired,
-        "Clutter removal: paired differences on the same scenes",
-        out_dir=args.out,
-        notes="Differences a - b of success and declutter rate (fractions) over the rounds both "
-        "cells played on the same seeded scene; a difference larger than its 95 % half-width "
-        "is significant (a normal approximation: optimistic below about ten paired rounds).",
-    )
-    plots = write_plots(rows, args.out, args.name, paired)
+    path, plots = write_report(rounds, attempts, args.out, args.name, args.reference)
     print(path.with_suffix(".md").read_text())
     print("plots: " + ", ".join(map(str, plots)))
 

@@ -69,7 +69,10 @@ def test_smoke_run_writes_the_run_directory(reference_run: Path):
         "rounds.jsonl",
         "summary.json",
         "summary.md",
+        "summary_outcomes.json",
+        "summary_sr_dr.png",
     }
+    assert "## In the paper's form" in (reference_run / "summary.md").read_text()
     rounds = read_jsonl(reference_run / "rounds.jsonl")
     assert sorted(r["method"] for r in rounds) == sorted(TINY.methods)
     assert len({r["seed"] for r in rounds}) == 1  # the same scene for every method
