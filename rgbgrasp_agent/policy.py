@@ -4,9 +4,9 @@ benchmark compares, which share everything but the reconstruction.
 
 Methods (`make_agent(name, workspace, detector=...)`):
 
-- `rgbgrasp`: NeRF with the proposal sampler and the depth rank loss (needs a depth prior:
-  listed by `available_methods()` only once `rgbgrasp_agent.depth_prior` ships weights, or when
-  you pass `prior=`);
+- `rgbgrasp`: NeRF with the proposal sampler and the depth rank loss against the monocular
+  depth prior that `rgbgrasp_agent.depth_prior` ships (`prior=` plugs in your own; without
+  shipped weights `available_methods()` leaves the method out);
 - `rgbgrasp-no-rank`: the same NeRF without the rank loss; `instant-ngp`: occupancy-grid
   sampling, photometric loss only;
 - `rgbd-single` / `rgbd-fused`: simulated sensor depth of the last view / of all views fused;
