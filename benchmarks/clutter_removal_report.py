@@ -84,16 +84,31 @@ def load_runs(run_dirs: Iterable[Path]) -> tuple[list[dict], list[dict]]:
     return rounds, attempts
 
 
+def _linearised_ratio(pairs: Sequence[tuple[float, float]]) -> tuple[float, list[float]] | None:
+    """R = sum(y) / sum(x) over pairs [(y, x), ...] and each pair's linearised contribution
+    (y_i - R x_i) / mean(x) to it (the ratio estimator's delta method); None without
+    denominators."""
+    total = sum(x for _, x in pairs)
+    if not pairs or total <= 0:
+        return None
+    ratio = sum(y for y, _ in pairs) / total
+    mean_x = total / len(pairs)
+    return ratio, [(y - ratio * x) / mean_x for y, x in pairs]
+
+
+def _half_width95(contributions: Sequence[float]) -> float | None:
+    """1.96 x the standard error sqrt(sum u^2 / (n (n - 1))) of the mean-zero contributions u
+    of n independent units; None if n < 2."""
+    n = len(contributions)
+    if n < 2:
+        return None
+    return 1.96 * math.sqrt(sum(u * u for u in contributions) / (n * (n - 1)))
+
+
 def ratio_ci95(numerators: Sequence[float], denominators: Sequence[float]) -> float | None:
     """95 % half-width of sum(num) / sum(den) with the pairs as independent units; None if n < 2."""
-    n = len(numerators)
-    total = sum(denominators)
-    if n < 2 or total <= 0:
-        return None
-    ratio = sum(numerators) / total
-    residual = sum((y - ratio * x) ** 2 for y, x in zip(numerators, denominators, strict=True))
-    se = math.sqrt(residual / (n * (n - 1))) / (total / n)
-    return 1.96 * se
+    linearised = _linearised_ratio(list(zip(numerators, denominators, strict=True)))
+    return None if linearised is None else _half_width95(linearised[1])
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -154,25 +169,16 @@ def paired_ratio_difference(
 ) -> tuple[float | None, float | None]:
     """sum(y_a) / sum(x_a) - sum(y_b) / sum(x_b) over paired rounds [(y, x), ...] (round i of
     `a` played the scene of round i of `b`), and its 95 % half-width with the pairs as the
-    independent units: with pair i's linearised contribution
-    u_i = (y_ai - R_a x_ai) / mean(x_a) - (y_bi - R_b x_bi) / mean(x_b),
-    se = sqrt(sum u^2 / (n (n - 1))). Pairing removes the variance the two share through the
-    scene. (None, None) without denominators, a None half-width below two pairs."""
-    n = len(a)
-    if n != len(b):
-        raise ValueError(f"paired rounds differ in number: {n} and {len(b)}")
-    mean_xa, mean_xb = sum(x for _, x in a) / max(n, 1), sum(x for _, x in b) / max(n, 1)
-    if n == 0 or mean_xa <= 0 or mean_xb <= 0:
+    independent units: pair i contributes the difference of its two linearised contributions
+    (`ratio_ci95`'s), so the variance the two share through the scene drops out. (None, None)
+    without denominators, a None half-width below two pairs."""
+    if len(a) != len(b):
+        raise ValueError(f"paired rounds differ in number: {len(a)} and {len(b)}")
+    linear_a, linear_b = _linearised_ratio(a), _linearised_ratio(b)
+    if linear_a is None or linear_b is None:
         return None, None
-    ra = sum(y for y, _ in a) / (n * mean_xa)
-    rb = sum(y for y, _ in b) / (n * mean_xb)
-    if n < 2:
-        return ra - rb, None
-    u = [
-        (ya - ra * xa) / mean_xa - (yb - rb * xb) / mean_xb
-        for (ya, xa), (yb, xb) in zip(a, b, strict=True)
-    ]
-    return ra - rb, 1.96 * math.sqrt(sum(v * v for v in u) / (n * (n - 1)))
+    (ra, ua), (rb, ub) = linear_a, linear_b
+    return ra - rb, _half_width95([x - y for x, y in zip(ua, ub, strict=True)])
 
 
 def paired_comparisons(rounds: Sequence[dict], reference: str = "rgbgrasp") -> list[dict]:
