@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -156,10 +157,13 @@ def replay_round(
     lines: list[dict],
     out: Path | None = None,
     hand: HandGeometry = SIMULATED_PANDA_HAND,
+    before_step: Callable[[Any, dict], None] | None = None,
 ) -> list[dict]:
     """Execute a round's logged grasps again in its seeded scene, drawing each step into `out`
     when given; per step, the logged and the replayed outcome, reason and object, and whether
-    they agree."""
+    they agree. `before_step(env, line)`, when given, sees the unwrapped environment in the
+    state the logged decision was taken in, before its step runs. The replay stops after the
+    first step that ends otherwise than logged: from there on the scene is not the logged one."""
     first = lines[0]
     env = make_env(config, first["scene"], first["materials"], first["trajectory"], "rgb_array")
     steps = []
@@ -171,6 +175,8 @@ def replay_round(
             action = _action(line)
             if out is not None:
                 _write_before(env, obs, line, out, hand)
+            if before_step is not None:
+                before_step(env.unwrapped, line)
             obs, _, terminated, truncated, info = env.step(action)
             replayed = {f: info.get(f) or None for f in COMPARED_FIELDS}
             logged = {f: line.get(f) or None for f in COMPARED_FIELDS}
@@ -187,7 +193,7 @@ def replay_round(
             if out is not None:
                 after = env.render()
                 cv2.imwrite(str(out / f"attempt_{line['attempt']}_after.png"), after[..., ::-1])
-            if terminated or truncated:
+            if terminated or truncated or not steps[-1]["matches"]:
                 break
     finally:
         env.close()
