@@ -9,8 +9,10 @@ counts once (the first directory given wins). Definitions, pooled over the round
 (VGN / GraspNeRF protocol):
 - SR = successful grasps / executed grasps (a "no grasp" decision is not an attempt);
 - DR = objects removed / objects placed;
-- CI95: 1.96 x the standard error of the ratio estimator with rounds as the independent units,
-  se = sqrt(sum_i (y_i - R x_i)^2 / (n (n - 1))) / mean(x), for R = sum y / sum x;
+- CI95: t x the standard error of the ratio estimator with rounds as the independent units,
+  se = sqrt(sum_i (y_i - R x_i)^2 / (n (n - 1))) / mean(x), for R = sum y / sum x, and t the
+  97.5 % quantile of Student's t with n - 1 degrees of freedom (2.45 for 7 rounds, 2.09 for 20:
+  a normal 1.96 would be too narrow at the rounds a CPU affords);
 - depth RMSE: mean over the cell's reconstructions of each one's RMSE (metres);
 - reconstruct_s (reconstruction and its point cloud) and detect_s: means per decision.
 
@@ -32,6 +34,8 @@ import json
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+
+import scipy.stats
 
 from benchmarks.results_file import RESULTS_DIR, write_results
 
@@ -97,12 +101,14 @@ def _linearised_ratio(pairs: Sequence[tuple[float, float]]) -> tuple[float, list
 
 
 def _half_width95(contributions: Sequence[float]) -> float | None:
-    """1.96 x the standard error sqrt(sum u^2 / (n (n - 1))) of the mean-zero contributions u
-    of n independent units; None if n < 2."""
+    """t x the standard error sqrt(sum u^2 / (n (n - 1))) of the mean-zero contributions u of n
+    independent units, t the 97.5 % quantile of Student's t with n - 1 degrees of freedom;
+    None if n < 2."""
     n = len(contributions)
     if n < 2:
         return None
-    return 1.96 * math.sqrt(sum(u * u for u in contributions) / (n * (n - 1)))
+    t975 = float(scipy.stats.t.ppf(0.975, n - 1))
+    return t975 * math.sqrt(sum(u * u for u in contributions) / (n * (n - 1)))
 
 
 def ratio_ci95(numerators: Sequence[float], denominators: Sequence[float]) -> float | None:
@@ -460,8 +466,7 @@ def write_report(
             out_dir=out_dir,
             notes="Differences a - b of success and declutter rate (fractions) over the rounds "
             "both cells played on the same seeded scene; a difference larger than its 95 % "
-            "half-width is significant (a normal approximation: optimistic below about ten "
-            "paired rounds).",
+            "half-width (Student's t over the paired rounds) is significant.",
         )
     return path, write_plots(rows, out_dir, stem, paired)
 

@@ -157,6 +157,10 @@ def _decision(method: str, index: int, outcome: str, rmse: float, detect_s: floa
     }
 
 
+T975_ONE_DOF = 12.7062
+"""97.5 % quantile of Student's t with one degree of freedom (two rounds), from the tables."""
+
+
 def test_reader_matches_a_hand_computation(tmp_path: Path):
     first, second = tmp_path / "a", tmp_path / "b"
     first.mkdir()
@@ -185,8 +189,8 @@ def test_reader_matches_a_hand_computation(tmp_path: Path):
     assert row["rounds"] == 2 and row["attempts"] == 8
     assert row["success_rate"] == 0.75 and row["declutter_rate"] == 0.6
     # Ratio-estimator CI over rounds: residuals 4 - 0.75 * 5 and 2 - 0.75 * 3 = +-0.25,
-    # se = sqrt(0.125 / (2 * 1)) / 4 = 0.0625, CI95 = 1.96 * se.
-    assert row["success_rate_ci95"] == pytest.approx(1.96 * 0.0625, abs=1e-4)
+    # se = sqrt(0.125 / (2 * 1)) / 4 = 0.0625, CI95 = t(0.975, 1 degree of freedom) * se.
+    assert row["success_rate_ci95"] == pytest.approx(T975_ONE_DOF * 0.0625, abs=1e-4)
     assert row["depth_rmse_m"] == pytest.approx(0.02)
     assert row["reconstruct_s"] == pytest.approx(1.5) and row["detect_s"] == pytest.approx(0.3)
 
@@ -233,10 +237,10 @@ def test_paired_differences_match_a_hand_computation(tmp_path: Path):
     # SR 6/8 - 6/9; contributions (4 - 0.75 * 5) / 4 - (3 - 6/9 * 5) / 4.5 = 0.13657 and its
     # negative, so se = sqrt(2 * 0.13657^2 / 2) = 0.13657.
     assert row["success_rate_diff"] == pytest.approx(0.75 - 6 / 9, abs=1e-4)
-    assert row["success_rate_diff_ci95"] == pytest.approx(1.96 * 0.136574, abs=1e-4)
+    assert row["success_rate_diff_ci95"] == pytest.approx(T975_ONE_DOF * 0.136574, abs=1e-4)
     # DR 7/10 - 6/10; contributions (4 - 3.5) / 5 - (3 - 3) / 5 = 0.1 and -0.1.
     assert row["declutter_rate_diff"] == pytest.approx(0.1, abs=1e-4)
-    assert row["declutter_rate_diff_ci95"] == pytest.approx(1.96 * 0.1, abs=1e-4)
+    assert row["declutter_rate_diff_ci95"] == pytest.approx(T975_ONE_DOF * 0.1, abs=1e-4)
     # The same scenes played equally well: no difference, no spread.
     assert paired_ratio_difference([(1, 2), (3, 4)], [(1, 2), (3, 4)]) == (0.0, 0.0)
     assert paired_ratio_difference([(1, 2)], [(0, 2)]) == (0.5, None)
