@@ -33,3 +33,6 @@ run view_ranges --methods rgbgrasp instant-ngp --scenes pile packed --materials 
   --trajectories circular-90 circular-180 circular-360 --rounds 10
 
 python -m benchmarks.clutter_removal_report "$RUNS"/*/ --out benchmarks/results --name clutter_removal
+# Why the approach rows' grasps failed: their logged grasps replayed against the true surfaces.
+python -m benchmarks.clutter_removal_failures "$RUNS"/approach_nerf "$RUNS"/approach_rgbd \
+  --out benchmarks/results/failure_diagnoses --workers "$WORKERS"
