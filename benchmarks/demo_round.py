@@ -11,8 +11,9 @@ takes minutes). With `--replay` the round comes from a benchmark run directory's
 `attempts.jsonl`: its logged grasps are executed again in the same seeded scene, with no
 reconstruction, in seconds. The environment is deterministic, so every step should end as it
 was logged (the poses are logged rounded to 1e-6 m and 1e-6 of a quaternion component, which
-can tip a grasp at the edge of failing); a step that does not is flagged. This is how to look
-at a failure: the grasp is drawn where the policy put it, on the scene it saw.
+can tip a grasp at the edge of failing); a step that does not is flagged, and the replay stops
+there (the scene is no longer the logged one). This is how to look at a failure: the grasp is
+drawn where the policy put it, on the scene it saw.
 
 Writes to `--out` (default `runs/demo`), for each attempt k: `attempt_<k>_views.png` (the
 wrist-camera views the policy saw), `attempt_<k>_grasp.png` (the scene before the grasp from
