@@ -238,7 +238,8 @@ class RoundRunner:
 # -- the run directory --------------------------------------------------------------------------
 
 
-def _rewrite_jsonl(path: Path, records: Iterable[dict]) -> None:
+def rewrite_jsonl(path: Path, records: Iterable[dict]) -> None:
+    """Replace a JSON-lines file, atomically, by `records` (a line each)."""
     tmp = path.with_suffix(".tmp")
     with open(tmp, "w") as f:
         for r in records:
@@ -260,8 +261,8 @@ def recover_run_dir(run_dir: Path) -> set[RoundKey]:
             committed.add(round_key(r))
             rounds.append(r)
     attempts = [a for a in read_jsonl(run_dir / "attempts.jsonl") if round_key(a) in committed]
-    _rewrite_jsonl(run_dir / "rounds.jsonl", rounds)
-    _rewrite_jsonl(run_dir / "attempts.jsonl", attempts)
+    rewrite_jsonl(run_dir / "rounds.jsonl", rounds)
+    rewrite_jsonl(run_dir / "attempts.jsonl", attempts)
     return committed
 
 

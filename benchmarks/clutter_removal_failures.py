@@ -23,10 +23,12 @@ hand at the grasp (`SIMULATED_PANDA_HAND`, metres, world frame):
 
 By default only the scenes every selected method played in a scene / materials / trajectory
 are used, so that the methods' rows compare the same scenes (`--all-rounds` takes them all).
-The diagnoses go to `<out>/grasp_diagnoses.jsonl` as rounds finish; a rerun skips the rounds
-already there. The summary, one row per cell, goes to `<out>/<name>.{json,md}` (by default
-`benchmarks/results/clutter_removal_failures`): failures by kind as fractions of the cell's
-executed grasps, and the success rate by the target's material. Replays that end otherwise
+The diagnoses go to `<out>/grasp_diagnoses.jsonl` as rounds finish, one line per round (its
+key and the records of its attempts), so a crash can tear only a whole round, which a rerun
+replays again; the rounds already there it skips. The summary, one row per cell, goes to
+`<results>/<name>.{json,md}` (by default `benchmarks/results/clutter_removal_failures`):
+failures by kind as fractions of the cell's executed grasps, and the success rate by the
+target's material. Replays that end otherwise
 than logged (poses are logged rounded to 1e-6) are cut at the first such step and counted.
 """
 
@@ -43,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.clutter_removal import BenchmarkConfig, load_config
+from benchmarks.clutter_removal import BenchmarkConfig, load_config, rewrite_jsonl
 from benchmarks.clutter_removal_report import RoundKey, load_runs, read_jsonl, round_key
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, HandGeometry
@@ -213,24 +215,27 @@ def diagnose_runs(
     common_scenes: bool = True,
     workers: int = 1,
 ) -> list[dict]:
-    """Diagnose the chosen rounds into `out_dir/grasp_diagnoses.jsonl` (rounds already there are
-    skipped, each round's records written at once as it finishes); all records of the chosen
-    rounds."""
+    """Diagnose the chosen rounds into `out_dir/grasp_diagnoses.jsonl`, a line per round as it
+    finishes (rounds already there are skipped); all attempt records of the chosen rounds."""
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "grasp_diagnoses.jsonl"
     chosen = rounds_to_diagnose(run_dirs, methods, common_scenes)
-    done = _complete_rounds(read_jsonl(path))
+    diagnosed = read_jsonl(path)
+    rewrite_jsonl(path, diagnosed)  # drops a line a crash tore, before anything is appended
+    done = {round_key(line) for line in diagnosed}
     todo = [(d, key, lines) for d, key, lines in chosen if key not in done]
     print(f"{len(chosen)} rounds to diagnose, {len(chosen) - len(todo)} already in {path}")
     with path.open("a") as log:
         results = _map(todo, workers)
         for count, ((_, key, _), records) in enumerate(results, start=1):
-            log.write("".join(json.dumps(r) + "\n" for r in records))
+            fields = ("method", "scene", "materials", "trajectory", "round")
+            labels = dict(zip(fields, key, strict=True))
+            log.write(json.dumps({**labels, "attempts": records}) + "\n")
             log.flush()
             failures = sum(r["outcome"] == "failure" for r in records)
             print(f"[{count}/{len(todo)}] {' / '.join(map(str, key))}: {failures} failures")
     keys = {key for _, key, _ in chosen}
-    return [r for r in read_jsonl(path) if round_key(r) in keys]
+    return [r for line in read_jsonl(path) if round_key(line) in keys for r in line["attempts"]]
 
 
 def _map(todo: list, workers: int):
@@ -244,15 +249,6 @@ def _map(todo: list, workers: int):
         futures = {pool.submit(_diagnose_task, t[0], t[2]): t for t in todo}
         for future in as_completed(futures):
             yield futures[future], future.result()
-
-
-def _complete_rounds(records: list[dict]) -> set[RoundKey]:
-    """Rounds whose records all made it to the file (a round is written in one go, so a crash
-    can tear only its last line; such a round is replayed again)."""
-    by_round: dict[RoundKey, list[int]] = {}
-    for r in records:
-        by_round.setdefault(round_key(r), []).append(r["attempt"])
-    return {k for k, attempts in by_round.items() if sorted(attempts) == list(range(len(attempts)))}
 
 
 def summarize_diagnoses(records: Sequence[dict]) -> list[dict]:

@@ -100,9 +100,13 @@ def test_a_run_is_diagnosed_once_and_summarised(run_dir: Path, tmp_path: Path):
     assert {r["outcome"] for r in executed} == {"success", "failure"}  # this seed has both
     assert all("kind" not in r for r in records if r["outcome"] == "no_grasp")
 
+    path = tmp_path / "grasp_diagnoses.jsonl"
     again = diagnose_runs([run_dir], tmp_path)  # everything is there: nothing is replayed
     assert again == records
-    assert len((tmp_path / "grasp_diagnoses.jsonl").read_text().splitlines()) == len(records)
+    assert len(path.read_text().splitlines()) == 2 * TINY.rounds  # a line per round, once
+    path.write_text(path.read_text()[:-20])  # a crash tore the last round's line
+    assert diagnose_runs([run_dir], tmp_path) == records  # that round is replayed again
+    assert len(path.read_text().splitlines()) == 2 * TINY.rounds  # and the torn line is gone
 
     rows = summarize_diagnoses(records)
     assert [r["method"] for r in rows] == ["gt-depth", "rgbd-single"]
