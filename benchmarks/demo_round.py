@@ -109,7 +109,8 @@ def draw_hand(
     return out
 
 
-def _action(line: dict) -> dict[str, Any]:
+def logged_action(line: dict) -> dict[str, Any]:
+    """The environment action of a logged attempt line."""
     if line["grasp_pose"] is None:
         return NO_GRASP_ACTION
     return {
@@ -117,6 +118,28 @@ def _action(line: dict) -> dict[str, Any]:
         "width": np.array([float(line["width"])]),
         "no_grasp": 0,
     }
+
+
+def _compared(line: dict, info: dict) -> tuple[dict, dict]:
+    """(logged, replayed) values of `COMPARED_FIELDS` of a logged line and its replayed step."""
+    replayed = {f: info.get(f) or None for f in COMPARED_FIELDS}
+    logged = {f: line.get(f) or None for f in COMPARED_FIELDS}
+    if line["grasp_pose"] is None:  # the agent's reason, not the environment's
+        replayed["failure_reason"] = logged["failure_reason"]
+    return logged, replayed
+
+
+def replay_to(env, lines: list[dict], attempt: int) -> tuple[dict, dict] | None:
+    """Reset `env` (the round's cell, `make_env`) to the round's seeded scene and execute its
+    logged steps before `attempt`: the (obs, info) the logged decision `attempt` was taken on,
+    or None if one of those steps ended otherwise than logged (the scene is not the logged one)."""
+    obs, info = env.reset(seed=lines[0]["seed"])
+    for line in lines[:attempt]:
+        obs, _, terminated, truncated, info = env.step(logged_action(line))
+        logged, replayed = _compared(line, info)
+        if logged != replayed or terminated or truncated:
+            return None
+    return obs, info
 
 
 def load_round(
@@ -173,16 +196,13 @@ def replay_round(
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
         for line in lines:
-            action = _action(line)
+            action = logged_action(line)
             if out is not None:
                 _write_before(env, obs, line, out, hand)
             if before_step is not None:
                 before_step(env.unwrapped, line)
             obs, _, terminated, truncated, info = env.step(action)
-            replayed = {f: info.get(f) or None for f in COMPARED_FIELDS}
-            logged = {f: line.get(f) or None for f in COMPARED_FIELDS}
-            if line["grasp_pose"] is None:  # the agent's reason, not the environment's
-                replayed["failure_reason"] = logged["failure_reason"]
+            logged, replayed = _compared(line, info)
             steps.append(
                 {
                     "attempt": line["attempt"],
