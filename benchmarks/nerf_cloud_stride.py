@@ -44,7 +44,7 @@ from benchmarks.clutter_removal_report import load_runs, ratio_ci95, read_jsonl
 from benchmarks.demo_round import replay_to
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
-from rgbgrasp_agent.policy import GraspingAgent, Plan, make_agent
+from rgbgrasp_agent.policy import METHODS, GraspingAgent, Method, Plan, make_agent
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig
 
 KEY_FIELDS = ("method", "scene", "materials", "trajectory")
@@ -127,7 +127,10 @@ def run_observation(
         variants = {}
         for name, plan in plans.items():
             if replay_to(env, lines, attempt) is None:  # deterministic: it replayed once
-                raise RuntimeError(f"the replay of {first} to attempt {attempt} did not repeat")
+                raise RuntimeError(
+                    f"{method} / {scene} / {materials} round {first['round']}: the replay to "
+                    f"attempt {attempt} ended otherwise the second time"
+                )
             _, _, _, _, step = env.step(plan.action)
             outcome = {
                 "outcome": step["outcome"],
@@ -229,6 +232,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--results", type=Path, default=RESULTS_DIR)
     parser.add_argument("--name", default="nerf_cloud_stride")
     args = parser.parse_args(argv)
+    if METHODS.get(args.method, Method("")).reconstructor != "nerf":
+        nerf = sorted(m for m, spec in METHODS.items() if spec.reconstructor == "nerf")
+        parser.error(f"--method must be a NeRF method ({', '.join(nerf)}), got {args.method!r}")
     if any(s < 1 for s in args.strides):
         parser.error(f"strides must be >= 1, got {args.strides}")
     if not (args.run_dir / "config.json").is_file():

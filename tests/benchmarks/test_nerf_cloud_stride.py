@@ -65,6 +65,12 @@ def test_summary_pairs_the_strides_with_the_rounds_as_units():
     assert "success_vs_stride_4" not in sparse
 
 
+def test_a_method_without_a_nerf_is_refused_by_name(tmp_path: Path, capsys):
+    with pytest.raises(SystemExit):
+        main([str(tmp_path), "--method", "rgbd-fused"])
+    assert "--method must be a NeRF method" in capsys.readouterr().err
+
+
 def test_a_malformed_cell_is_named():
     assert parse_cell("packed:mixed") == ("packed", "mixed")
     with pytest.raises(argparse.ArgumentTypeError, match="pile-mixed"):
