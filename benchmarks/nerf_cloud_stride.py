@@ -40,15 +40,13 @@ import torch
 
 from benchmarks.clutter_removal import BenchmarkConfig, load_config, make_env, rewrite_jsonl
 from benchmarks.clutter_removal_failures import KINDS, diagnose_grasp, true_surfaces
-from benchmarks.clutter_removal_report import load_runs, ratio_ci95, read_jsonl
+from benchmarks.clutter_removal_report import load_runs, ratio_ci95, read_jsonl, round_key
 from benchmarks.demo_round import replay_to
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
 from rgbgrasp_agent.policy import METHODS, GraspingAgent, Method, Plan, make_agent
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig
 
-KEY_FIELDS = ("method", "scene", "materials", "trajectory")
-"""The fields of a log line that name its cell."""
 ORACLE = "gt-depth"
 """The variant that executes the ground-truth depth oracle's grasp (the ceiling)."""
 
@@ -244,11 +242,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     cells = [tuple(c) for c in args.cells]
     by_round: dict[tuple, list[dict]] = {}
     for a in sorted(attempts, key=lambda a: a["attempt"]):
-        by_round.setdefault(tuple(a[k] for k in KEY_FIELDS) + (a["round"],), []).append(a)
+        by_round.setdefault(round_key(a), []).append(a)
     chosen = {}  # (scene, materials, round) -> its attempt lines in order
     for scene, materials in cells:
         cell = (args.method, scene, materials, args.trajectory)
-        indices = sorted(r["round"] for r in rounds if tuple(r[k] for k in KEY_FIELDS) == cell)
+        indices = sorted(r["round"] for r in rounds if round_key(r)[:4] == cell)
         if not indices:
             sys.exit(f"{args.run_dir} has no committed round of {' / '.join(cell)}")
         for index in indices[: args.rounds]:
