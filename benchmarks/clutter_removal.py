@@ -14,9 +14,9 @@ The run directory holds:
   world), width (m), score, cloud size, outcome ("success" | "failure" | "no_grasp"), failure
   reason, depth RMSE of the reconstruction (m) and seconds per stage (`timing`);
 - `rounds.jsonl`: one line per finished round (objects placed and removed, attempts, successes,
-  how it ended). A round counts only once its line is written: on `--resume`, committed rounds
-  are skipped and the attempt lines of uncommitted ones are dropped, so nothing is lost or
-  counted twice;
+  how it ended, seconds, the machine that ran it). A round counts only once its line is
+  written: on `--resume`, committed rounds are skipped and the attempt lines of uncommitted ones
+  are dropped, so nothing is lost or counted twice;
 - `summary.{json,md}`, `summary_outcomes.*`, `summary_paired.*`, `summary_*.png`: the tables
   and plots of `benchmarks.clutter_removal_report.write_report`.
 
@@ -46,10 +46,12 @@ from typing import Any
 import numpy as np
 
 from benchmarks.clutter_removal_report import RoundKey, read_jsonl, round_key
+from benchmarks.results_file import machine_description
 
 RUNS_DIR = Path(__file__).resolve().parent.parent / "runs" / "clutter_removal"
-TIMING_KEYS = ("timing", "wall_s")
-"""Fields of the logs that vary from run to run; everything else is reproducible."""
+TIMING_KEYS = ("timing", "wall_s", "machine")
+"""Fields of the logs that vary from run to run (times, and the machine that measured them);
+everything else is reproducible."""
 
 
 @dataclass(frozen=True)
@@ -228,6 +230,7 @@ class RoundRunner:
             "end": end,
             "depth_rmse_m": round(float(np.mean(rmses)), 6) if rmses else None,
             "wall_s": round(time.perf_counter() - start, 3),
+            "machine": machine_description(),
         }
 
     def close(self) -> None:

@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -431,6 +432,18 @@ def _cell_label(row: dict, side: str) -> str:
     return method if trajectory == "approach" else f"{method} {trajectory}"
 
 
+def machines_of(rounds: Sequence[dict]) -> str:
+    """Where `rounds` ran: the one machine, or each with its round count when several machines
+    added to the logs (their times are then not from one machine). Rounds logged before the
+    field existed count as "machine not recorded"."""
+    counts = Counter(r.get("machine", "machine not recorded") for r in rounds)
+    if len(counts) <= 1:
+        return next(iter(counts), "")
+    return "; ".join(
+        f"{name} ({n} round{'' if n == 1 else 's'})" for name, n in counts.most_common()
+    )
+
+
 def write_report(
     rounds: Sequence[dict],
     attempts: Sequence[dict],
@@ -442,12 +455,14 @@ def write_report(
     per cell, then the paper's form), `<stem>_outcomes`, `<stem>_paired` (when `reference` has
     something to be compared with) and the PNGs. Returns (the main table's JSON, the plots)."""
     rows = summarize(rounds, attempts)
+    machine = machines_of(rounds) or None
     path = write_results(
         stem,
         rows,
         "Clutter removal",
         out_dir=out_dir,
         notes="## In the paper's form\n\n" + paper_form_tables(rows),
+        machine=machine,
     )
     write_results(
         f"{stem}_outcomes",
@@ -456,6 +471,7 @@ def write_report(
         out_dir=out_dir,
         notes="Fractions of each row's decisions (count); `first`: the first decision of a "
         "round, `later`: the others.",
+        machine=machine,
     )
     paired = paired_comparisons(rounds, reference)
     if paired:
@@ -467,6 +483,7 @@ def write_report(
             notes="Differences a - b of success and declutter rate (fractions) over the rounds "
             "both cells played on the same seeded scene; a difference larger than its 95 % "
             "half-width (Student's t over the paired rounds) is significant.",
+            machine=machine,
         )
     return path, write_plots(rows, out_dir, stem, paired)
 

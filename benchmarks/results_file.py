@@ -44,16 +44,24 @@ def invoked_command() -> str:
 
 
 def write_results(
-    name: str, rows: Sequence[dict], title: str, out_dir: Path = RESULTS_DIR, notes: str = ""
+    name: str,
+    rows: Sequence[dict],
+    title: str,
+    out_dir: Path = RESULTS_DIR,
+    notes: str = "",
+    machine: str | None = None,
 ) -> Path:
     """Write `<name>.json` and `<name>.md` under `out_dir`; returns the JSON path.
+
+    `machine` names where the figures were measured when that is not this machine (rows gathered
+    from logs that several machines wrote); by default, `machine_description()`.
 
     When the JSON already there holds the same command, machine and rows, its date is kept:
     rewriting a finished run's summary does not move the date the figures were measured on."""
     out_dir.mkdir(parents=True, exist_ok=True)
     result = {
         "command": invoked_command(),
-        "machine": machine_description(),
+        "machine": machine or machine_description(),
         "date": datetime.date.today().isoformat(),
         "rows": json.loads(json.dumps(list(rows))),  # as they read back: tuples become lists
     }

@@ -21,6 +21,7 @@ from benchmarks.clutter_removal import (
 )
 from benchmarks.clutter_removal_report import (
     load_runs,
+    machines_of,
     outcomes,
     paired_comparisons,
     paired_ratio_difference,
@@ -29,7 +30,9 @@ from benchmarks.clutter_removal_report import (
     read_jsonl,
     summarize,
     write_plots,
+    write_report,
 )
+from benchmarks.results_file import machine_description
 
 TINY = BenchmarkConfig(
     methods=("rgbd-single", "rgbd-fused", "gt-depth"),
@@ -76,6 +79,7 @@ def test_smoke_run_writes_the_run_directory(reference_run: Path):
     rounds = read_jsonl(reference_run / "rounds.jsonl")
     assert sorted(r["method"] for r in rounds) == sorted(TINY.methods)
     assert len({r["seed"] for r in rounds}) == 1  # the same scene for every method
+    assert {r["machine"] for r in rounds} == {machine_description()}
     attempts = read_jsonl(reference_run / "attempts.jsonl")
     assert any(a["outcome"] in ("success", "failure") for a in attempts)
     for a in attempts:
@@ -368,3 +372,20 @@ def test_sigterm_stops_on_a_committed_round_with_a_summary_and_resumes(tmp_path:
     assert run_benchmark(config, run_dir) == 0
     keys = [(r["method"], r["round"]) for r in read_jsonl(rounds)]
     assert len(keys) == len(set(keys)) == 6
+
+
+def test_a_report_over_rounds_from_two_machines_names_both(reference_run: Path, tmp_path: Path):
+    rounds, attempts = load_runs([reference_run])
+    elsewhere = [{**r, "machine": "Other CPU, 2 cores, Linux"} for r in rounds[:1]]
+    mixed = elsewhere + rounds[1:]
+    assert machines_of(mixed) == (
+        f"{machine_description()} ({len(rounds) - 1} rounds); Other CPU, 2 cores, Linux (1 round)"
+    )
+    assert machines_of(rounds) == machine_description()
+    legacy = [{k: v for k, v in r.items() if k != "machine"} for r in rounds]
+    assert machines_of(legacy) == "machine not recorded"
+    path, _ = write_report(mixed, attempts, tmp_path)
+    assert json.loads(path.read_text())["machine"] == machines_of(mixed)
+    assert (
+        f"Machine: {machines_of(mixed)}" in (tmp_path / "clutter_removal_outcomes.md").read_text()
+    )
