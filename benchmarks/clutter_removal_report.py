@@ -432,13 +432,13 @@ def _cell_label(row: dict, side: str) -> str:
     return method if trajectory == "approach" else f"{method} {trajectory}"
 
 
-def machines_of(rounds: Sequence[dict]) -> str:
+def machines_of(rounds: Sequence[dict]) -> str | None:
     """Where `rounds` ran: the one machine, or each with its round count when several machines
-    added to the logs (their times are then not from one machine). Rounds logged before the
-    field existed count as "machine not recorded"."""
+    added to the logs (their times are then not from one machine); None for no rounds. Rounds
+    logged before the field existed count as "machine not recorded"."""
     counts = Counter(r.get("machine", "machine not recorded") for r in rounds)
     if len(counts) <= 1:
-        return next(iter(counts), "")
+        return next(iter(counts), None)
     return "; ".join(
         f"{name} ({n} round{'' if n == 1 else 's'})" for name, n in counts.most_common()
     )
@@ -455,7 +455,7 @@ def write_report(
     per cell, then the paper's form), `<stem>_outcomes`, `<stem>_paired` (when `reference` has
     something to be compared with) and the PNGs. Returns (the main table's JSON, the plots)."""
     rows = summarize(rounds, attempts)
-    machine = machines_of(rounds) or None
+    machine = machines_of(rounds)
     path = write_results(
         stem,
         rows,
