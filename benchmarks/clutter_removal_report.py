@@ -21,7 +21,9 @@ same figures in the paper's form, `paper_form_tables`), it writes
 `<name>_outcomes.{json,md}` (`outcomes`: how each cell's decisions ended, success or each
 failure reason, as fractions, split into a round's first decision and the later ones),
 `<name>_paired.{json,md}` (`paired_comparisons`: SR/DR differences between methods, and between
-view ranges, over the rounds they played on the same scenes, with paired 95 % half-widths) and draws
+view ranges, over the rounds they played on the same scenes, with paired 95 % half-widths),
+`<name>_seconds_by_machine.{json,md}` when several machines added rounds (`seconds_by_machine`:
+the stage times of each method on each machine, so that no time mixes two machines) and draws
 `<name>_sr_dr.png` (SR and DR per method, error bars CI95), `<name>_paired.png` (the paired
 differences) and, for circular trajectories, `<name>_rmse_view_range.png` (depth RMSE against
 view range).
@@ -32,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import statistics
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -432,6 +435,40 @@ def _cell_label(row: dict, side: str) -> str:
     return method if trajectory == "approach" else f"{method} {trajectory}"
 
 
+def seconds_by_machine(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
+    """Seconds per decision of each (method, trajectory) on each machine that logged its rounds,
+    pooled over scenes and materials: `reconstruct_s` (reconstruction and its point cloud; mean
+    and median) and `detect_s` (mean). A decision counts for the machine of its round line, so
+    only committed rounds count."""
+    machine_of = {round_key(r): r.get("machine", "machine not recorded") for r in rounds}
+    groups: dict[tuple[str, str, str], list[dict]] = {}
+    for a in attempts:
+        machine = machine_of.get(round_key(a))
+        if machine is not None:
+            groups.setdefault((a["method"], a["trajectory"], machine), []).append(
+                a.get("timing", {})
+            )
+    round_counts = Counter((key[0], key[3], machine) for key, machine in machine_of.items())
+    rows = []
+    for (method, trajectory, machine), timing in sorted(groups.items()):
+        reconstruct = [t.get("reconstruct_s", 0.0) + t.get("cloud_s", 0.0) for t in timing]
+        rows.append(
+            {
+                "method": method,
+                "trajectory": trajectory,
+                "machine": machine,
+                "rounds": round_counts[(method, trajectory, machine)],
+                "decisions": len(timing),
+                "reconstruct_s": _round4(_mean(reconstruct)),
+                "reconstruct_s_median": _round4(
+                    statistics.median(reconstruct) if reconstruct else None
+                ),
+                "detect_s": _round4(_mean([t["detect_s"] for t in timing if "detect_s" in t])),
+            }
+        )
+    return rows
+
+
 def machines_of(rounds: Sequence[dict]) -> str | None:
     """Where `rounds` ran: the one machine, or each with its round count when several machines
     added to the logs (their times are then not from one machine); None for no rounds. Rounds
@@ -453,7 +490,8 @@ def write_report(
 ) -> tuple[Path, list[Path]]:
     """Every table and plot of committed `rounds` / `attempts` under `out_dir`: `<stem>` (a row
     per cell, then the paper's form), `<stem>_outcomes`, `<stem>_paired` (when `reference` has
-    something to be compared with) and the PNGs. Returns (the main table's JSON, the plots)."""
+    something to be compared with), `<stem>_seconds_by_machine` (when several machines added
+    rounds) and the PNGs. Returns (the main table's JSON, the plots)."""
     rows = summarize(rounds, attempts)
     machine = machines_of(rounds)
     path = write_results(
@@ -483,6 +521,16 @@ def write_report(
             notes="Differences a - b of success and declutter rate (fractions) over the rounds "
             "both cells played on the same seeded scene; a difference larger than its 95 % "
             "half-width (Student's t over the paired rounds) is significant.",
+            machine=machine,
+        )
+    if len({r.get("machine") for r in rounds}) > 1:
+        write_results(
+            f"{stem}_seconds_by_machine",
+            seconds_by_machine(rounds, attempts),
+            "Clutter removal: seconds per decision on each machine",
+            out_dir=out_dir,
+            notes="The main table's times pool every machine that added rounds; here each "
+            "machine's own, pooled over scenes and materials. Compare times within a machine.",
             machine=machine,
         )
     return path, write_plots(rows, out_dir, stem, paired)

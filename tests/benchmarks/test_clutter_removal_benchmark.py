@@ -28,6 +28,8 @@ from benchmarks.clutter_removal_report import (
     paper_form_tables,
     ratio_ci95,
     read_jsonl,
+    round_key,
+    seconds_by_machine,
     summarize,
     write_plots,
     write_report,
@@ -389,3 +391,28 @@ def test_a_report_over_rounds_from_two_machines_names_both(reference_run: Path, 
     assert (
         f"Machine: {machines_of(mixed)}" in (tmp_path / "clutter_removal_outcomes.md").read_text()
     )
+    by_machine = json.loads((tmp_path / "clutter_removal_seconds_by_machine.json").read_text())
+    assert by_machine["rows"] == seconds_by_machine(mixed, attempts)
+    write_report(rounds, attempts, tmp_path / "one_machine")
+    assert not (tmp_path / "one_machine" / "clutter_removal_seconds_by_machine.json").exists()
+
+
+def test_seconds_by_machine_keep_each_machines_times_apart(reference_run: Path):
+    rounds, attempts = load_runs([reference_run])
+    moved = round_key(rounds[0])
+    elsewhere = [
+        {**r, "machine": "Other CPU, 2 cores, Linux"} if round_key(r) == moved else r
+        for r in rounds
+    ]
+    rows = seconds_by_machine(elsewhere, attempts)
+    for row in rows:
+        mine = [
+            a["timing"].get("reconstruct_s", 0.0) + a["timing"].get("cloud_s", 0.0)
+            for a in attempts
+            if a["method"] == row["method"]
+            and (round_key(a) == moved) == (row["machine"] == "Other CPU, 2 cores, Linux")
+        ]
+        assert row["decisions"] == len(mine)
+        assert row["reconstruct_s"] == pytest.approx(sum(mine) / len(mine), abs=1e-4)
+    assert sum(row["rounds"] for row in rows) == len(rounds)
+    assert {row["machine"] for row in rows} == {machine_description(), "Other CPU, 2 cores, Linux"}
