@@ -388,16 +388,28 @@ def write_plots(
     ]
     if circular:
         fig, ax = plt.subplots(figsize=(5, 3.6))
-        for method in sorted({r["method"] for r in circular}):
+        # One line per method and scene type: a line through pile and packed at one view range
+        # would draw a step that is no change of view range.
+        methods = sorted({r["method"] for r in circular})
+        for method, scene, materials in sorted(
+            {(r["method"], r["scene"], r["materials"]) for r in circular}
+        ):
             points = sorted(
                 (_view_range(r["trajectory"]), 1000 * r["depth_rmse_m"])
                 for r in circular
-                if r["method"] == method
+                if (r["method"], r["scene"], r["materials"]) == (method, scene, materials)
             )
-            ax.plot(*zip(*points, strict=True), marker="o", label=method)
+            ax.plot(
+                *zip(*points, strict=True),
+                marker="o",
+                color=f"C{methods.index(method) % 10}",
+                linestyle="-" if scene == "pile" else "--",
+                label=f"{method}, {scene} {materials}",
+            )
+        ax.set_xticks(sorted({_view_range(r["trajectory"]) for r in circular}))
         ax.set_xlabel("view range (degrees)")
         ax.set_ylabel("depth RMSE (mm)")
-        ax.legend()
+        ax.legend(fontsize="small")
         fig.tight_layout()
         written.append(out_dir / f"{stem}_rmse_view_range.png")
         fig.savefig(written[-1], dpi=120)
