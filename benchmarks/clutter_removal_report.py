@@ -129,6 +129,11 @@ def _round4(value: float | None) -> float | None:
     return None if value is None else round(value, 4)
 
 
+def _reconstruct_seconds(timing: dict) -> float:
+    """Seconds of a decision's reconstruction and its point cloud, from its `timing` field."""
+    return timing.get("reconstruct_s", 0.0) + timing.get("cloud_s", 0.0)
+
+
 def summarize(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
     """One row per (method, scene, materials, trajectory) in the shared results shape."""
     cells: dict[CellKey, list[dict]] = {}
@@ -164,9 +169,7 @@ def summarize(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
                     ratio_ci95([r["removed"] for r in rs], [r["objects"] for r in rs])
                 ),
                 "depth_rmse_m": _round4(_mean(rmses)),
-                "reconstruct_s": _round4(
-                    _mean([t.get("reconstruct_s", 0.0) + t.get("cloud_s", 0.0) for t in timing])
-                ),
+                "reconstruct_s": _round4(_mean([_reconstruct_seconds(t) for t in timing])),
                 "detect_s": _round4(_mean([t["detect_s"] for t in timing if "detect_s" in t])),
             }
         )
@@ -463,7 +466,7 @@ def seconds_by_machine(rounds: Sequence[dict], attempts: Sequence[dict]) -> list
     round_counts = Counter((key[0], key[3], machine) for key, machine in machine_of.items())
     rows = []
     for (method, trajectory, machine), timing in sorted(groups.items()):
-        reconstruct = [t.get("reconstruct_s", 0.0) + t.get("cloud_s", 0.0) for t in timing]
+        reconstruct = [_reconstruct_seconds(t) for t in timing]
         rows.append(
             {
                 "method": method,
