@@ -450,12 +450,17 @@ def _cell_label(row: dict, side: str) -> str:
     return method if trajectory == "approach" else f"{method} {trajectory}"
 
 
+def _machine_of(round_line: dict) -> str:
+    """The machine a round line names; rounds logged before the field existed name none."""
+    return round_line.get("machine", "machine not recorded")
+
+
 def seconds_by_machine(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
     """Seconds per decision of each (method, trajectory) on each machine that logged its rounds,
     pooled over scenes and materials: `reconstruct_s` (reconstruction and its point cloud; mean
     and median) and `detect_s` (mean). A decision counts for the machine of its round line, so
     only committed rounds count."""
-    machine_of = {round_key(r): r.get("machine", "machine not recorded") for r in rounds}
+    machine_of = {round_key(r): _machine_of(r) for r in rounds}
     groups: dict[tuple[str, str, str], list[dict]] = {}
     for a in attempts:
         machine = machine_of.get(round_key(a))
@@ -488,7 +493,7 @@ def machines_of(rounds: Sequence[dict]) -> str | None:
     """Where `rounds` ran: the one machine, or each with its round count when several machines
     added to the logs (their times are then not from one machine); None for no rounds. Rounds
     logged before the field existed count as "machine not recorded"."""
-    counts = Counter(r.get("machine", "machine not recorded") for r in rounds)
+    counts = Counter(_machine_of(r) for r in rounds)
     if len(counts) <= 1:
         return next(iter(counts), None)
     return "; ".join(
@@ -538,7 +543,7 @@ def write_report(
             "half-width (Student's t over the paired rounds) is significant.",
             machine=machine,
         )
-    if len({r.get("machine") for r in rounds}) > 1:
+    if len({_machine_of(r) for r in rounds}) > 1:
         write_results(
             f"{stem}_seconds_by_machine",
             seconds_by_machine(rounds, attempts),
