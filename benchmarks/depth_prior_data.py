@@ -26,13 +26,13 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import tyro
 
 import rgbgrasp_env  # noqa: F401  (registers the ids)
-from rgbgrasp_agent.depth_prior.config_cli import parse_config
 from rgbgrasp_agent.depth_prior.dataset import generate_shards
 from rgbgrasp_agent.depth_prior.synthetic import SyntheticSceneConfig, SyntheticSceneRenderer
-from rgbgrasp_env.camera import look_at
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_task.frames import look_at
+from rgbgrasp_task.workspace import Workspace
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ class DatasetConfig:
     """Processes rendering into `out` together."""
 
 
-def look_at_cv(eye: np.ndarray, target: np.ndarray, roll_rad: float = 0.0) -> np.ndarray:
+def look_at_with_roll(eye: np.ndarray, target: np.ndarray, roll_rad: float = 0.0) -> np.ndarray:
     """Camera-to-world 4x4 (OpenCV: x right, y down, z forward) at `eye` looking at `target`.
 
     World z is up; `roll_rad` turns the camera about its optical axis.
@@ -125,7 +125,7 @@ def random_poses_around(
             eye = centre + r * np.array(
                 [np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)]
             )
-        poses[k] = look_at_cv(eye, target, roll_rad=rng.normal(0.0, 0.1))
+        poses[k] = look_at_with_roll(eye, target, roll_rad=rng.normal(0.0, 0.1))
     return poses
 
 
@@ -220,7 +220,7 @@ def generate(cfg: DatasetConfig, log: bool = True, command: str | None = None) -
 
 def main(argv: Sequence[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
-    cfg = parse_config(DatasetConfig, argv, description=__doc__)
+    cfg = tyro.cli(DatasetConfig, args=argv, description=__doc__)
     command = " ".join(["python -m benchmarks.depth_prior_data", *map(shlex.quote, argv)])
     paths = generate(cfg, command=command)
     print(f"[dataset] {len(paths)} shards in {cfg.out}")

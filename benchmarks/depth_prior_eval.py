@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import tyro
 
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.depth_prior import load_depth_prior
-from rgbgrasp_agent.depth_prior.config_cli import parse_config
 from rgbgrasp_agent.depth_prior.dataset import iter_shards
 from rgbgrasp_agent.depth_prior.interface import DEFAULT_WEIGHTS
 from rgbgrasp_agent.depth_prior.metrics import MetricAccumulator, evaluate_image
@@ -118,7 +118,7 @@ def evaluate(cfg: EvalConfig) -> list[dict]:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    cfg = parse_config(EvalConfig, argv, description=__doc__)
+    cfg = tyro.cli(EvalConfig, args=argv, description=__doc__)
     rows = evaluate(cfg)
     weights = cfg.weights or f"rgbgrasp_agent/depth_prior/weights/{DEFAULT_WEIGHTS}"
     notes = (

@@ -31,7 +31,7 @@ import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
 from rgbgrasp_agent.reconstruction import GroundTruthDepthReconstructor
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_task.workspace import Workspace
 
 DEFAULT_ROWS = [
     "isolated:diffuse:20",

@@ -24,7 +24,7 @@ import numpy as np
 
 from rgbgrasp_agent.grasping import make_detector
 from rgbgrasp_agent.grasping.synthetic import Primitive, sample_scene
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_task.workspace import Workspace
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

@@ -36,20 +36,20 @@ import torch
 
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.depth_prior import load_depth_prior
-from rgbgrasp_agent.grasping.point_cloud import voxel_downsample
 from rgbgrasp_agent.nerf import NerfTrainer, Views, preset
-from rgbgrasp_agent.nerf.pointcloud import backproject, chamfer, crop, workspace_pixels
 from rgbgrasp_agent.nerf.views import Box
-from rgbgrasp_agent.reconstruction.base import Bounds
-from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior, shipped_prior_path
+from rgbgrasp_agent.reconstruction.nerf import (
+    NerfReconstruction,
+    load_shipped_prior,
+    shipped_prior_path,
+)
+from rgbgrasp_task.depth_metrics import chamfer, workspace_pixels
+from rgbgrasp_task.frames import backproject
+from rgbgrasp_task.point_cloud import PointCloudConfig, crop, voxel_downsample
+from rgbgrasp_task.workspace import Workspace
 
 CROP_TOLERANCE_M = 0.005
 """Growth of the workspace when the clouds are compared (see `evaluate`)."""
-
-
-class DefaultWorkspace:
-    lower = np.array([0.30, -0.15, 0.0])
-    upper = np.array([0.60, 0.15, 0.30])
 
 
 def stand_in_prior(depth_by_image: dict[bytes, np.ndarray], seed: int):
@@ -86,7 +86,7 @@ def synthetic_scene(seed: int, trajectory: str, size: tuple[int, int]):
         poses = synthetic.circle(c, 12, float(trajectory.split("-")[1]))
     scene = synthetic.random_scene(seed, 6)
     views, depth = synthetic.render_views(scene, poses, k, h, w)
-    return views, depth, DefaultWorkspace()
+    return views, depth, Workspace()
 
 
 def env_scene(env_id: str, seed: int, trajectory: str, materials: str, size: tuple[int, int]):
@@ -124,10 +124,11 @@ def evaluate(
     model, views: Views, depth: np.ndarray, workspace, stride: int, estimate: str = "median"
 ) -> dict:
     """Depth RMSE over workspace pixels and the cloud's Chamfer / within-5 mm against the
-    ground-truth surface points, both from the `estimate` depth of the rays (as the agent's
-    `NerfReconstruction` uses it). Both clouds are cropped to the workspace grown by
-    `CROP_TOLERANCE_M`: the rendered table top lies a fraction of a millimetre below z = 0, and an
-    exact crop would throw the table away."""
+    ground-truth surface points, both from the `estimate` depth of the rays. The cloud is the
+    agent's (`NerfReconstruction.point_cloud`, the clean-up every method shares) at pixel stride
+    `stride`, cropped like the ground truth to the workspace grown by `CROP_TOLERANCE_M`: the
+    rendered table top lies a fraction of a millimetre below z = 0, and an exact crop would
+    throw the table away."""
     errs, masks, gt_pts = [], [], []
     for i in range(views.num_views):
         pose = views.cam2world_cv[i]
@@ -141,18 +142,18 @@ def evaluate(
         gt_pts.append(backproject(np.where(m, gt, 0), pose, views.intrinsic_cv, stride))
     err = np.stack(errs)
     mask = np.stack(masks)
-    grown = Bounds.of(workspace)
-    grown = Bounds(grown.lower - CROP_TOLERANCE_M, grown.upper + CROP_TOLERANCE_M)
-    cloud = model.point_cloud(
+    cloud = NerfReconstruction(
+        model,
         views.cam2world_cv,
         views.intrinsic_cv,
         views.height,
         views.width,
-        grown,
-        stride=stride,
+        cloud_stride=stride,
+        config=PointCloudConfig(crop_margin_m=CROP_TOLERANCE_M),
         depth_estimate=estimate,
-    )
-    gt_cloud, _ = voxel_downsample(crop(np.concatenate(gt_pts), grown), 0.002)
+    ).point_cloud(workspace)
+    gt_cloud = crop(np.concatenate(gt_pts), workspace, margin=CROP_TOLERANCE_M)
+    gt_cloud, _ = voxel_downsample(gt_cloud, 0.002)
     pc = chamfer(cloud, gt_cloud)
     rmse = float(np.sqrt(np.mean(err[mask] ** 2)))
     return {"depth_rmse_m": rmse, "points": int(len(cloud)), **pc}

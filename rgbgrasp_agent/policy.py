@@ -1,8 +1,9 @@
-"""The grasping agent: reconstruct the scene from the views, detect grasps on its point cloud,
+"""The grasping agent: reconstruct the scene from the views, detect grasps on the scene estimate,
 select one, and answer the clutter-removal environment's action; plus the named methods that the
-benchmark compares, which share everything but the reconstruction.
+benchmark compares.
 
-Methods (`make_agent(name, workspace, detector=...)`):
+A method is a named recipe (`Method`: reconstructor, detector, selection rule, their options);
+`METHODS` holds them and `register_method` adds one. Built in:
 
 - `rgbgrasp`: NeRF with the proposal sampler and the depth rank loss against the monocular
   depth prior that `rgbgrasp_agent.depth_prior` ships (`prior=` plugs in your own; without
@@ -14,40 +15,44 @@ Methods (`make_agent(name, workspace, detector=...)`):
   environment's `info` (`info["gt_depth"]`); `act(obs, info)` forwards `info` to no other
   reconstructor. Its numbers are the ceiling of perception, not a method a robot can run.
 
-Using it with the environment (the detector should model the hand that executes the grasps;
-for this project's simulator that is `SIMULATED_PANDA_HAND`)::
+Every agent is a policy of the evaluation protocol (`rgbgrasp_task.policy`: `reset()`,
+`act(obs, info)`, and `decide(obs, info)` for the records). Give it the hand that executes the
+grasps: in this project's simulator that is `env.unwrapped.hand` (`SIMULATED_PANDA_HAND`)::
 
     import gymnasium as gym
     import rgbgrasp_env
-    from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
     from rgbgrasp_agent.policy import make_agent
 
     env = gym.make("RGBGrasp/Pile-v0", sensor_depth=True)   # the RGB-D baselines need it
-    agent = make_agent("rgbd-fused", env.unwrapped.workspace,
-                       detector=make_detector("antipodal", hand=SIMULATED_PANDA_HAND))
+    agent = make_agent("rgbd-fused", env.unwrapped.workspace, hand=env.unwrapped.hand)
     obs, info = env.reset(seed=0)
     agent.reset()          # a new round (a warm-started NeRF forgets the last one)
-    terminated = False
-    while not terminated:
+    terminated = truncated = False
+    while not (terminated or truncated):
         obs, reward, terminated, truncated, info = env.step(agent.act(obs))
 
 The NeRF methods train from scratch on every observation, as the paper does; with
 `reconstructor_options={"warm_start_steps": 100}` each attempt after the first of a round
 continues from the previous NeRF for 100 steps instead: a third of the time, but a lifted
 object can survive as a ghost that grasps close on (`benchmarks/results/nerf_warm_start.md`;
-the clutter benchmark trains from scratch).
+the clutter benchmark trains from scratch). Dotted options reach nested NeRF settings:
+`reconstructor_options={"trainer.steps": 200, "loss.rank_weight": 0.05}`.
 
-Plugging in your own parts: a detector is anything with `detect(points, workspace) -> [Grasp]`
-(see `rgbgrasp_agent.grasping`), a reconstructor anything with `uses_ground_truth = False` and
-`reconstruct(obs) -> Reconstruction` (see `rgbgrasp_agent.reconstruction`), a selection rule a
-callable `(grasps, workspace) -> Grasp | None`::
+Plugging in your own parts: a detector is anything with `detect(scene, *, seed=None) ->
+[Grasp]` (`rgbgrasp_agent.grasping`), a reconstructor anything with `uses_ground_truth = False`
+and `reconstruct(obs) -> Reconstruction` (`rgbgrasp_agent.reconstruction`), a selection rule a
+callable `(grasps, workspace) -> Grasp | None`. Each may be given as an object, a registered
+name, or a "module:attribute" entry point. A reconstructor factory with an `inner` parameter
+wraps the method's own reconstructor instead of replacing it (e.g. a filter on the NeRF's
+depth)::
 
-    from rgbgrasp_agent.grasping import Grasp
-    from rgbgrasp_agent.policy import GraspingAgent
+    from rgbgrasp_agent.policy import GraspingAgent, Method, make_agent, register_method
     from rgbgrasp_agent.reconstruction import DepthMapReconstruction
+    from rgbgrasp_task.grasp import Grasp
 
     class TopPointDetector:
-        def detect(self, points, workspace, *, normals=None, colors=None, seed=None):
+        def detect(self, scene, *, seed=None):
+            points = scene.cloud.points
             pose = np.eye(4)
             pose[:3, :3] = np.diag([1.0, -1.0, -1.0])          # approach straight down
             pose[:3, 3] = points[np.argmax(points[:, 2])] - [0.0, 0.0, 0.01]
@@ -63,10 +68,12 @@ callable `(grasps, workspace) -> Grasp | None`::
 
     agent = GraspingAgent(LastViewSensor(), TopPointDetector(), workspace)
     agent = make_agent("rgbd-fused", workspace, detector=TopPointDetector())  # swap one part
+    register_method("rgbd-top", Method("rgbd-fused", detector="my_pkg.detectors:Top"))
 """
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -74,105 +81,89 @@ from typing import Any
 
 import numpy as np
 
-from rgbgrasp_agent.grasping import Grasp, GraspDetector, make_detector, workspace_bounds
+from rgbgrasp_agent.grasping import GraspDetector, PointCloud, SceneEstimate, make_detector
 from rgbgrasp_agent.reconstruction import Reconstruction, Reconstructor, make_reconstructor
+from rgbgrasp_task.grasp import Grasp, grasp_action, no_grasp_action
+from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND, HandGeometry
+from rgbgrasp_task.policy import Decision
+from rgbgrasp_task.registry import Registry
+from rgbgrasp_task.workspace import Workspace, WorkspaceLike
 
-MAX_WIDTH_M = 0.08
-"""The Panda hand's largest opening, metres (the environment refuses wider)."""
 REACH_MARGIN_M = 0.05
 """A grasp's TCP may lie this far outside the workspace (the environment's safety limit)."""
 
-SelectRule = Callable[[Sequence[Grasp], Any], "Grasp | None"]
+SelectRule = Callable[[Sequence[Grasp], Workspace], "Grasp | None"]
 
 
-def feasible(grasp: Grasp, workspace: Any, max_width: float = MAX_WIDTH_M) -> bool:
+def feasible(
+    grasp: Grasp, workspace: WorkspaceLike, max_width: float = PANDA_HAND.max_width
+) -> bool:
     """Whether the robot can execute `grasp`: TCP within the workspace grown by
     `REACH_MARGIN_M`, opening within the hand's, approach not from below the table top."""
-    lower, upper = workspace_bounds(workspace)
+    ws = Workspace.coerce(workspace)
     p = grasp.position
-    inside = bool(np.all(p >= lower - REACH_MARGIN_M) and np.all(p <= upper + REACH_MARGIN_M))
+    inside = bool(ws.contains(p, REACH_MARGIN_M))
     return inside and 0.0 < grasp.width <= max_width and float(grasp.approach[2]) <= 0.0
 
 
-def select_best_feasible(grasps: Sequence[Grasp], workspace: Any) -> Grasp | None:
+def select_best_feasible(grasps: Sequence[Grasp], workspace: WorkspaceLike) -> Grasp | None:
     """The highest-scored grasp that `feasible` accepts; None when there is none."""
     ranked = sorted(grasps, key=lambda g: -g.score)
     return next((g for g in ranked if feasible(g, workspace)), None)
 
 
-def select_best(grasps: Sequence[Grasp], workspace: Any) -> Grasp | None:
+def select_best(grasps: Sequence[Grasp], workspace: WorkspaceLike) -> Grasp | None:
     """The highest-scored grasp, feasible or not (to study the detector alone)."""
     return max(grasps, key=lambda g: g.score, default=None)
 
 
-SELECT_RULES: dict[str, SelectRule] = {
-    "best-feasible": select_best_feasible,
-    "best": select_best,
-}
+SELECT_RULES: Registry = Registry(
+    "selection rule", {"best-feasible": select_best_feasible, "best": select_best}
+)
 """Selection rules by name."""
 
 
 @dataclass
-class Plan:
-    """What the agent decided on one observation, and how long each stage took."""
+class Plan(Decision):
+    """What the agent decided on one observation (a protocol `Decision`), with its parts."""
 
-    action: dict[str, Any]
-    """The environment action: `grasp_pose` (7,) TCP xyz (m, world) + quaternion wxyz, `width`
-    (1,) m, `no_grasp` 0 | 1."""
-    grasp: Grasp | None
+    grasp: Grasp | None = None
     """The selected grasp; None for "no grasp"."""
-    num_grasps: int
-    """How many grasps the detector returned."""
-    num_points: int
-    """Points in the cloud handed to the detector."""
-    reconstruction: Reconstruction | None
+    reconstruction: Reconstruction | None = None
     """The reconstruction (kept for evaluation, e.g. depth RMSE)."""
-    no_grasp_reason: str = ""
-    """"" when a grasp was selected, else "empty_cloud", "no_grasp_detected" or "none_feasible"."""
-    timing: dict[str, float] = field(default_factory=dict)
-    """Seconds per stage: `reconstruct_s`, `cloud_s`, `detect_s`, `select_s`."""
-
-
-def no_grasp_action() -> dict[str, Any]:
-    """The action that tells the environment there is nothing left to grasp."""
-    return {
-        "grasp_pose": np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]),
-        "width": np.zeros(1),
-        "no_grasp": 1,
-    }
+    scene: SceneEstimate | None = None
+    """The scene estimate the detector received."""
 
 
 class GraspingAgent:
-    """Reconstruct -> point cloud -> detect -> select: a policy for `RGBGrasp/*-v0`.
+    """Reconstruct -> scene estimate -> detect -> select: a policy for `RGBGrasp/*-v0`.
 
     Args:
         reconstructor: views -> `Reconstruction` (a `Reconstructor`).
-        detector: point cloud -> ranked grasps (a `GraspDetector`). Give it the geometry of the
-            hand that executes the grasps.
-        workspace: where to look and grasp: anything with `.lower`/`.upper` (metres, world) or a
-            `(lower, upper)` pair.
+        detector: scene estimate -> ranked grasps (a `GraspDetector`).
+        workspace: where to look and grasp (a `Workspace`, anything with `.lower`/`.upper`,
+            metres, world, or a `(lower, upper)` pair).
         select: a rule name from `SELECT_RULES` or a callable `(grasps, workspace) -> Grasp | None`.
-        detect_seed: seed handed to the detector on every call (same cloud, same grasps).
+        detect_seed: seed handed to the detector on every call (same scene, same grasps).
+        hand: the hand that executes the grasps (the detector plans with it unless it was built
+            with a hand of its own; feasibility checks its opening).
     """
 
     def __init__(
         self,
         reconstructor: Reconstructor,
         detector: GraspDetector,
-        workspace: Any,
+        workspace: WorkspaceLike,
         select: str | SelectRule = "best-feasible",
         detect_seed: int = 0,
+        hand: HandGeometry = PANDA_HAND,
     ) -> None:
         self.reconstructor = reconstructor
         self.detector = detector
-        self.workspace = workspace
-        workspace_bounds(workspace)  # fail now on a malformed workspace
-        if isinstance(select, str):
-            if select not in SELECT_RULES:
-                raise KeyError(f"no selection rule {select!r}; choose from {sorted(SELECT_RULES)}")
-            select = SELECT_RULES[select]
-        self.select = select
+        self.workspace = Workspace.coerce(workspace)
+        self.select = SELECT_RULES.get(select) if isinstance(select, str) else select
         self.detect_seed = detect_seed
+        self.hand = hand
 
     @property
     def uses_ground_truth(self) -> bool:
@@ -187,41 +178,75 @@ class GraspingAgent:
             if callable(reset):
                 reset()
 
-    def plan(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:
+    def scene_estimate(
+        self, reconstruction: Reconstruction, obs: Mapping[str, np.ndarray]
+    ) -> SceneEstimate:
+        """The detector's view of `reconstruction`: its depth maps and cameras, and its cleaned
+        cloud built on first access."""
+        return SceneEstimate(
+            cam2world_cv=reconstruction.cam2world_cv,
+            intrinsic_cv=reconstruction.intrinsic_cv,
+            image_size=reconstruction.image_size,
+            depth_maps=reconstruction.depth_maps,
+            cloud=lambda: PointCloud(reconstruction.point_cloud(self.workspace)),
+            workspace=self.workspace,
+            hand=self.hand,
+            rgb=obs.get("rgb"),
+        )
+
+    def decide(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:
         """Decide on one observation; `info` is read only by a ground-truth oracle reconstructor
         (and must then hold `gt_depth`), never by any other."""
         if self.uses_ground_truth:
             if info is None or "gt_depth" not in info:
                 raise ValueError(
                     "this agent's reconstructor is the ground-truth oracle: pass the "
-                    "environment's info (with 'gt_depth') to act/plan"
+                    "environment's info (with 'gt_depth') to act/decide"
                 )
             obs = {**obs, "gt_depth": info["gt_depth"]}
-        timing: dict[str, float] = {}
         t0 = time.perf_counter()
         reconstruction = self.reconstructor.reconstruct(obs)
         t1 = time.perf_counter()
-        cloud = reconstruction.point_cloud(self.workspace)
+        scene = self.scene_estimate(reconstruction, obs)
+        grasps = self.detector.detect(scene, seed=self.detect_seed)
         t2 = time.perf_counter()
-        timing.update(reconstruct_s=t1 - t0, cloud_s=t2 - t1)
-        if len(cloud) == 0:
-            timing.update(detect_s=0.0, select_s=0.0)
-            return Plan(no_grasp_action(), None, 0, 0, reconstruction, "empty_cloud", timing)
-        grasps = self.detector.detect(cloud, self.workspace, seed=self.detect_seed)
-        t3 = time.perf_counter()
-        grasp = self.select(grasps, self.workspace)
-        timing.update(detect_s=t3 - t2, select_s=time.perf_counter() - t3)
+        num_points = len(scene.cloud) if scene.cloud_built else None
+        # An empty cloud is "nothing seen", whatever a detector made of it.
+        grasp = None if num_points == 0 else self.select(grasps, self.workspace)
+        timing = {
+            "reconstruct_s": t1 - t0,
+            "cloud_s": scene.cloud_seconds,
+            "detect_s": t2 - t1 - scene.cloud_seconds,
+            "select_s": time.perf_counter() - t2,
+        }
         if grasp is None:
-            reason = "none_feasible" if grasps else "no_grasp_detected"
-            return Plan(
-                no_grasp_action(), None, len(grasps), len(cloud), reconstruction, reason, timing
-            )
-        action = {"grasp_pose": grasp.pose7(), "width": np.array([grasp.width]), "no_grasp": 0}
-        return Plan(action, grasp, len(grasps), len(cloud), reconstruction, "", timing)
+            if num_points == 0:
+                reason = "empty_cloud"
+            else:
+                reason = "none_feasible" if grasps else "no_grasp_detected"
+            action = no_grasp_action()
+        else:
+            reason, action = "", grasp_action(grasp)
+        return Plan(
+            action=action,
+            score=None if grasp is None else grasp.score,
+            num_grasps=len(grasps),
+            num_points=num_points,
+            no_grasp_reason=reason,
+            timing=timing,
+            depth_maps=reconstruction.depth_maps,
+            grasp=grasp,
+            reconstruction=reconstruction,
+            scene=scene,
+        )
+
+    def plan(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:
+        """Alias of `decide`."""
+        return self.decide(obs, info)
 
     def act(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> dict:
-        """The environment action for `obs` (see `Plan.action`)."""
-        return self.plan(obs, info).action
+        """The environment action for `obs` (see `Decision.action`)."""
+        return self.decide(obs, info).action
 
 
 class VectorAgents:
@@ -237,9 +262,7 @@ class VectorAgents:
         envs = gym.make_vec("RGBGrasp/Pile-v0", num_envs=2, sensor_depth=True)
         workspace = rgbgrasp_env.Workspace()  # the environments' default
         agents = VectorAgents([
-            make_agent("rgbd-fused", workspace,
-                       detector=make_detector("antipodal", hand=SIMULATED_PANDA_HAND))
-            for _ in range(2)
+            make_agent("rgbd-fused", workspace, hand=SIMULATED_PANDA_HAND) for _ in range(2)
         ])
         obs, info = envs.reset(seed=0)
         ended = np.zeros(2, bool)
@@ -306,32 +329,55 @@ def _sub_environment(batch: Mapping[str, Any], i: int) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Method:
-    """A named method: which reconstructor, built with which options."""
+    """A named method: a recipe of parts, each a registered name or a "module:attribute"."""
 
     reconstructor: str
-    """Registered reconstructor name (`rgbgrasp_agent.reconstruction`)."""
-    options: dict[str, Any] = field(default_factory=dict)
+    """Reconstructor (`rgbgrasp_agent.reconstruction.RECONSTRUCTORS`)."""
+    reconstructor_options: Mapping[str, Any] = field(default_factory=dict)
     """Keyword arguments of the reconstructor."""
+    detector: str = "antipodal"
+    """Grasp detector (`rgbgrasp_agent.grasping.DETECTORS`)."""
+    detector_options: Mapping[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the detector."""
+    select: str = "best-feasible"
+    """Selection rule (`SELECT_RULES`)."""
     description: str = ""
     """One line for tables and `--help`."""
 
 
-METHODS: dict[str, Method] = {
-    "rgbgrasp": Method("nerf", {"config": "rgbgrasp"}, "NeRF, proposal sampler, depth rank loss"),
-    "rgbgrasp-no-rank": Method("nerf", {"config": "rgbgrasp-no-rank"}, "RGBGrasp w/o rank loss"),
-    "instant-ngp": Method("nerf", {"config": "instant-ngp"}, "NeRF, occupancy grid sampling"),
-    "rgbd-single": Method("rgbd-single", {}, "sensor depth of the last view"),
-    "rgbd-fused": Method("rgbd-fused", {}, "sensor depth of all views, fused"),
-    "gt-depth": Method("gt-depth", {}, "ORACLE: ground-truth depth of all views"),
-}
-"""The methods the benchmark compares; they differ only in the reconstructor."""
+METHODS: Registry = Registry(
+    "method",
+    {
+        "rgbgrasp": Method(
+            "nerf", {"config": "rgbgrasp"}, description="NeRF, proposal sampler, depth rank loss"
+        ),
+        "rgbgrasp-no-rank": Method(
+            "nerf", {"config": "rgbgrasp-no-rank"}, description="RGBGrasp w/o rank loss"
+        ),
+        "instant-ngp": Method(
+            "nerf", {"config": "instant-ngp"}, description="NeRF, occupancy grid sampling"
+        ),
+        "rgbd-single": Method("rgbd-single", description="sensor depth of the last view"),
+        "rgbd-fused": Method("rgbd-fused", description="sensor depth of all views, fused"),
+        "gt-depth": Method("gt-depth", description="ORACLE: ground-truth depth of all views"),
+    },
+    factories=False,
+)
+"""The methods the benchmark compares, by name (`register_method` adds one)."""
+
+
+def register_method(name: str, method: Method, *, overwrite: bool = False) -> None:
+    """Add `method` under `name` (ValueError if taken and not `overwrite`)."""
+    if not isinstance(method, Method):
+        raise TypeError(f"register_method takes a Method, got {type(method).__name__}")
+    METHODS.register(name, method, overwrite=overwrite)
 
 
 def method_unavailable_reason(name: str) -> str:
     """Why method `name` cannot be built with its defaults here, or "" if it can."""
     if name not in METHODS:
-        return f"no method {name!r}; choose from {sorted(METHODS)}"
-    if METHODS[name].options.get("config") == "rgbgrasp":
+        return f"no method {name!r}; choose from {METHODS.names()}"
+    if METHODS.get(name).reconstructor_options.get("config") == "rgbgrasp":
         from rgbgrasp_agent.reconstruction.nerf import shipped_prior_path
 
         if shipped_prior_path() is None:
@@ -345,48 +391,133 @@ def method_unavailable_reason(name: str) -> str:
 
 def available_methods() -> list[str]:
     """The methods that `make_agent(name, workspace)` can build here without extra arguments."""
-    return [name for name in METHODS if not method_unavailable_reason(name)]
+    return [name for name in METHODS.names() if not method_unavailable_reason(name)]
+
+
+def _accepts(factory: Any, parameter: str) -> bool:
+    try:
+        return parameter in inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _build_reconstructor(
+    spec: Method | None,
+    workspace: Workspace,
+    reconstructor: str | Reconstructor | None,
+    options: Mapping[str, Any],
+    prior: Callable[[np.ndarray], np.ndarray] | None,
+) -> Reconstructor:
+    """The method's reconstructor, or the one given: replacing it, or wrapping it (`inner=`)
+    when the given factory takes an `inner` argument."""
+
+    def own() -> Reconstructor:
+        if spec is None:
+            raise ValueError("give a method name or a reconstructor")
+        kwargs = {**spec.reconstructor_options, **options}
+        if prior is not None:
+            kwargs["prior"] = prior
+        return make_reconstructor(spec.reconstructor, workspace, **kwargs)
+
+    if reconstructor is None:
+        return own()
+    if not isinstance(reconstructor, str):
+        return reconstructor
+    from rgbgrasp_agent.reconstruction import RECONSTRUCTORS
+
+    factory = RECONSTRUCTORS.get_or_import(reconstructor)
+    if _accepts(factory, "inner"):
+        return make_reconstructor(reconstructor, workspace, inner=own())
+    return make_reconstructor(reconstructor, workspace, **options)
 
 
 def make_agent(
     method: str | None,
-    workspace: Any,
+    workspace: WorkspaceLike,
     *,
+    hand: HandGeometry = PANDA_HAND,
     reconstructor: str | Reconstructor | None = None,
-    detector: str | GraspDetector = "antipodal",
-    select: str | SelectRule = "best-feasible",
+    detector: str | GraspDetector | None = None,
+    select: str | SelectRule | None = None,
     reconstructor_options: Mapping[str, Any] | None = None,
     detector_options: Mapping[str, Any] | None = None,
     prior: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> GraspingAgent:
-    """The agent of a named method, with any part replaced by name or by object.
+    """The agent of a named method, with any part replaced by name, entry point or object.
 
     Args:
-        method: a key of `METHODS`, or None when `reconstructor` is given.
-        workspace: the workspace (`.lower`/`.upper` or a pair), metres, world frame.
-        reconstructor: replaces the method's reconstructor (a registered name or an object).
-        detector: a registered detector name (built with `detector_options`, e.g.
-            `hand=HandGeometry(...)`) or a detector object.
-        select: selection rule name or callable.
-        reconstructor_options: override or add keyword arguments of the reconstructor.
+        method: a name in `METHODS`, or None when `reconstructor` is given.
+        workspace: the workspace, metres, world frame.
+        hand: the hand that executes the grasps (`env.unwrapped.hand` in this simulator).
+        reconstructor: replaces the method's reconstructor: a registered name, a
+            "module:attribute" factory (one with an `inner` parameter wraps the method's own
+            reconstructor instead, and the method's options go to that one), or an object.
+        detector: replaces the method's detector (name, entry point or object).
+        select: replaces the method's selection rule (name or callable).
+        reconstructor_options: add to or override the reconstructor's keyword arguments (dotted
+            keys reach nested NeRF settings: `{"trainer.steps": 200}`).
+        detector_options: add to or override the detector's keyword arguments.
         prior: monocular depth prior for the NeRF's rank loss (`rgbgrasp`).
     """
-    options: dict[str, Any] = {}
-    if reconstructor is None:
-        if method is None:
-            raise ValueError("give a method name or a reconstructor")
-        if method not in METHODS:
-            raise KeyError(f"no method {method!r}; choose from {sorted(METHODS)}")
-        spec = METHODS[method]
+    ws = Workspace.coerce(workspace)
+    spec: Method | None = None
+    if method is not None:
+        spec = METHODS.get(method)
         reason = method_unavailable_reason(method) if prior is None else ""
-        if reason:
+        if reason and reconstructor is None:
             raise RuntimeError(reason)
-        reconstructor, options = spec.reconstructor, dict(spec.options)
-        if prior is not None:
-            options["prior"] = prior
-    options.update(reconstructor_options or {})
-    if isinstance(reconstructor, str):
-        reconstructor = make_reconstructor(reconstructor, workspace, **options)
-    if isinstance(detector, str):
-        detector = make_detector(detector, **dict(detector_options or {}))
-    return GraspingAgent(reconstructor, detector, workspace, select)
+    elif reconstructor is None:
+        raise ValueError("give a method name or a reconstructor")
+    recon = _build_reconstructor(spec, ws, reconstructor, reconstructor_options or {}, prior)
+    if detector is None or isinstance(detector, str):
+        name = detector or (spec.detector if spec else "antipodal")
+        base = dict(spec.detector_options) if spec and detector is None else {}
+        detector = make_detector(name, **{**base, **dict(detector_options or {})})
+    if select is None:
+        select = spec.select if spec else "best-feasible"
+    return GraspingAgent(recon, detector, ws, select, hand=hand)
+
+
+def method_policy(
+    workspace: WorkspaceLike,
+    *,
+    method: str,
+    hand: HandGeometry | None = None,
+    detector: str | None = None,
+    detector_options: Mapping[str, Any] | None = None,
+    reconstructor: str | None = None,
+    reconstructor_options: Mapping[str, Any] | None = None,
+    select: str | None = None,
+) -> GraspingAgent:
+    """The benchmark's factory of the built-in agent (`rgbgrasp_agent.policy:method_policy`):
+    `make_agent` from JSON-able options, with this project's simulated hand unless `hand` is
+    given. The clutter-removal protocol calls it in every worker with the environment's
+    workspace."""
+    return make_agent(
+        method,
+        workspace,
+        hand=SIMULATED_PANDA_HAND if hand is None else hand,
+        reconstructor=reconstructor,
+        detector=detector,
+        select=select,
+        reconstructor_options=reconstructor_options,
+        detector_options=detector_options,
+    )
+
+
+__all__ = [
+    "METHODS",
+    "SELECT_RULES",
+    "GraspingAgent",
+    "Method",
+    "Plan",
+    "VectorAgents",
+    "available_methods",
+    "feasible",
+    "make_agent",
+    "method_policy",
+    "method_unavailable_reason",
+    "register_method",
+    "select_best",
+    "select_best_feasible",
+]

@@ -23,7 +23,7 @@ if "MUJOCO_GL" not in os.environ:
 
 from gymnasium.envs.registration import register  # noqa: E402
 
-from rgbgrasp_env.workspace import Workspace  # noqa: E402
+from rgbgrasp_task.workspace import Workspace  # noqa: E402
 
 _ENTRY = "rgbgrasp_env.clutter_removal_env:ClutterRemovalEnv"
 register(id="RGBGrasp/Pile-v0", entry_point=_ENTRY, kwargs={"scene": "pile"})

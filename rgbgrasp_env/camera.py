@@ -1,8 +1,6 @@
-"""Pinhole camera model, look-at poses, and the one conversion between MuJoCo and OpenCV cameras.
-
-Conventions (see design.md section 2): a camera pose is `T_world_cam`, a 4x4 camera-to-world
-matrix in the OpenCV convention (x right, y down, z forward). MuJoCo cameras look down their -z
-axis with y up; `mujoco_to_cv` and `cv_to_mujoco` are the only places that flip between the two.
+"""The simulated wrist camera's pinhole model (intrinsics in pixels, and the MuJoCo field of view
+it implies). Frames, look-at poses, projection and the OpenCV <-> MuJoCo/OpenGL flip are defined
+once, for the environment and the agent alike, in `rgbgrasp_task.frames`.
 """
 
 from __future__ import annotations
@@ -11,9 +9,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-# Rotation taking OpenCV camera axes to MuJoCo camera axes (and back: it is its own inverse).
-_FLIP_YZ = np.diag([1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -50,53 +45,3 @@ class CameraIntrinsics:
     def fovy_deg(self) -> float:
         """Vertical field of view in degrees: what a MuJoCo camera takes."""
         return math.degrees(2 * math.atan(0.5 * self.height / self.fy))
-
-
-def mujoco_to_cv(R_world_mjcam: np.ndarray) -> np.ndarray:
-    """Rotation of a MuJoCo camera (looks down -z, y up) -> rotation of the OpenCV camera."""
-    return np.asarray(R_world_mjcam) @ _FLIP_YZ
-
-
-def cv_to_mujoco(R_world_cvcam: np.ndarray) -> np.ndarray:
-    """Rotation of an OpenCV camera (x right, y down, z forward) -> MuJoCo camera rotation."""
-    return np.asarray(R_world_cvcam) @ _FLIP_YZ
-
-
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
-    """`T_world_cam` (OpenCV) of a camera at `eye` looking at `target`, image top towards `up`."""
-    eye = np.asarray(eye, dtype=float)
-    forward = np.asarray(target, dtype=float) - eye
-    norm = np.linalg.norm(forward)
-    if norm < 1e-9:
-        raise ValueError("look_at: eye and target coincide")
-    z = forward / norm
-    x = np.cross(z, np.asarray(up, dtype=float))
-    if np.linalg.norm(x) < 1e-9:
-        raise ValueError("look_at: viewing direction is parallel to `up`; pass another up vector")
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
-    return T
-
-
-def project(points_world: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Project (N, 3) world points to (N, 3) rows of (u, v, z): pixel coordinates and z-depth (m).
-
-    Pixel (0, 0) is the centre of the top-left pixel.
-    """
-    p = np.asarray(points_world, dtype=float)
-    T_cam_world = np.linalg.inv(T_world_cam)
-    pc = p @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
-    uv = pc[:, :2] / pc[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-    return np.concatenate([uv, pc[:, 2:3]], axis=1)
-
-
-def backproject(depth_m: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
-    """World points (N, 3) of the valid (> 0) pixels of a z-depth map (H, W) in metres."""
-    v, u = np.nonzero(depth_m > 0)
-    z = depth_m[v, u].astype(float)
-    x = (u - K[0, 2]) / K[0, 0] * z
-    y = (v - K[1, 2]) / K[1, 1] * z
-    pc = np.stack([x, y, z], axis=1)
-    return pc @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]

@@ -21,7 +21,6 @@ from rgbgrasp_env.objects import ObjectMesh, load_mesh_folder, procedural_object
 from rgbgrasp_env.rendering import RenderedView, ViewRenderer
 from rgbgrasp_env.robot import HAND, HOME_Q, PandaIK
 from rgbgrasp_env.robot_control import ArmController, FlyingHandController, RobotController
-from rgbgrasp_env.rotations import mat_to_quat, pose_matrix
 from rgbgrasp_env.scene import (
     OVERVIEW_CAMERA,
     World,
@@ -34,10 +33,11 @@ from rgbgrasp_env.trajectories import (
     CameraTrajectory,
     TrajectoryConfig,
     make_trajectory,
-    parse_trajectory_name,
-    user_trajectory,
+    prepare_trajectory,
 )
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_task.grasp import no_grasp_action, parse_action
+from rgbgrasp_task.rotations import pose_from_position_quaternion
+from rgbgrasp_task.workspace import Workspace
 
 SCENES = ("pile", "packed")
 ROBOTS = ("panda", "flying")
@@ -101,14 +101,18 @@ class ClutterRemovalEnv(gym.Env):
     - `objects_at_start`, `objects_removed`, `objects_remaining`, `attempts`, `successes`:
       the round's running counts; `outcome` ("success" | "failure" | "no_grasp"),
       `failure_reason`, `grasped_object` of the last attempt; `timing` (seconds per stage);
-    - `trajectory`, `view_range_deg`, `target_cam2world_cv` (the poses asked for).
+    - `trajectory` (its label: the name, or "user-<hash>" for poses; see
+      `rgbgrasp_env.trajectories.trajectory_label`), `view_range_deg` (the angle the views sweep
+      about the scene), `target_cam2world_cv` (the poses asked for).
 
     ## Arguments
     - `scene`: "pile" or "packed"; `num_objects`: objects per scene (default 5);
     - `materials`: "diffuse" | "specular" | "transparent" | "mixed";
     - `trajectory`: "approach" (the paper's 90-degree descending arc), "circular-<degrees>"
-      (view range 90, 180, 270 or 360 at a constant height), or a (V, 4, 4) array of
-      camera-to-world poses (OpenCV); `num_views` (default 12; ignored for an array);
+      (a view range in (0, 360] at a constant height; the paper's 90, 180, 270, 360), another
+      name registered with `rgbgrasp_env.trajectories.register_trajectory`, a "module:attr"
+      factory, a (V, 4, 4) array of camera-to-world poses (OpenCV) or the path of a `.npy`
+      file holding one (read once, here); `num_views` (default 12; ignored for poses);
       `trajectory_config`: radius, heights and jitter of the built-in trajectories;
     - `image_size`: (height, width) in pixels (default (240, 320)); `hfov_deg`: horizontal
       field of view (default 65, a D415 colour stream at 4:3);
@@ -154,10 +158,10 @@ class ClutterRemovalEnv(gym.Env):
             raise ValueError(f"num_objects must be at least 1, got {num_objects}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"unsupported render_mode {render_mode!r}")
-        if isinstance(trajectory, str):
-            parse_trajectory_name(trajectory)  # fail early on a bad name
-        else:
-            num_views = len(user_trajectory(trajectory))
+        # Fail early on a bad name or file; poses (a file read once) fix the number of views.
+        trajectory, num_views = prepare_trajectory(
+            trajectory, workspace, num_views, trajectory_config
+        )
         self.scene, self.num_objects, self.materials = scene, num_objects, materials
         self.trajectory, self.num_views = trajectory, num_views
         self.robot_kind, self.sensor_depth = robot, sensor_depth
@@ -223,7 +227,7 @@ class ClutterRemovalEnv(gym.Env):
     def step(self, action: dict[str, Any]):
         if self._world is None:
             raise RuntimeError("call reset() before step()")
-        grasp_pose, width, no_grasp = _parse_action(action)
+        grasp_pose, width, no_grasp = parse_action(action)
         world, robot = self._world, self._robot
         info: dict[str, Any] = {"failure_reason": "", "grasped_object": None, "invalid_action": ""}
         timing: dict[str, float] = {}
@@ -244,7 +248,11 @@ class ClutterRemovalEnv(gym.Env):
             )
         else:
             outcome = execute_grasp(
-                robot, world, pose_matrix(grasp_pose[:3], grasp_pose[3:]), width, self.grasp_config
+                robot,
+                world,
+                pose_from_position_quaternion(grasp_pose[:3], grasp_pose[3:]),
+                width,
+                self.grasp_config,
             )
             success, info["failure_reason"] = outcome.success, outcome.reason
             if outcome.success:
@@ -460,35 +468,5 @@ def _resolve_object_set(
     return meshes
 
 
-def _parse_action(action: Any) -> tuple[np.ndarray, float, bool]:
-    if not isinstance(action, dict):
-        raise ValueError(
-            f"action must be a dict with keys grasp_pose, width, no_grasp; got {type(action)}"
-        )
-    missing = {"grasp_pose", "width", "no_grasp"} - set(action)
-    if missing:
-        raise ValueError(f"action is missing {sorted(missing)}")
-    no_grasp = bool(np.asarray(action["no_grasp"]).item())
-    pose = np.asarray(action["grasp_pose"], dtype=float).reshape(-1)
-    width = np.asarray(action["width"], dtype=float).reshape(-1)
-    if pose.shape != (7,):
-        raise ValueError(f"grasp_pose must have 7 numbers (xyz + wxyz), got {pose.shape}")
-    if width.shape != (1,):
-        raise ValueError(f"width must be one number, got shape {width.shape}")
-    if not no_grasp and not (np.all(np.isfinite(pose)) and np.isfinite(width[0])):
-        raise ValueError(f"action contains NaN or inf: grasp_pose={pose}, width={width}")
-    return pose, float(width[0]), no_grasp
-
-
-def grasp_action(T_world_tcp: np.ndarray, width: float) -> dict[str, np.ndarray | int]:
-    """The action that executes a grasp at a 4x4 TCP pose (world frame) with an opening width."""
-    T = np.asarray(T_world_tcp, dtype=float)
-    return {
-        "grasp_pose": np.concatenate([T[:3, 3], mat_to_quat(T[:3, :3])]),
-        "width": np.array([float(width)]),
-        "no_grasp": 0,
-    }
-
-
-NO_GRASP_ACTION = {"grasp_pose": np.zeros(7), "width": np.zeros(1), "no_grasp": 1}
+NO_GRASP_ACTION = no_grasp_action()
 """The action by which a policy says it found no grasp (ends the round)."""

@@ -56,10 +56,10 @@ def top_down_grasp(
     top = float(points[:, 2].max())
     table_top_z = 0.0  # the world frame's convention
     tcp_z = max(
-        top - config.grasp_depth, table_top_z + HAND.tcp_to_fingertip + config.table_clearance
+        top - config.grasp_depth, table_top_z + HAND.tip_z + config.table_clearance
     )
     # Only what lies between the fingertips' and palm's heights matters for the width.
-    band_z = points[(points[:, 2] > tcp_z - HAND.tcp_to_fingertip) & (points[:, 2] < top + 0.001)]
+    band_z = points[(points[:, 2] > tcp_z - HAND.tip_z) & (points[:, 2] < top + 0.001)]
     centre_xy = 0.5 * (band_z[:, :2].min(0) + band_z[:, :2].max(0))
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     for yaw in np.radians(np.arange(0.0, 180.0, config.yaw_step_deg)):
@@ -69,7 +69,7 @@ def top_down_grasp(
         across = rel @ x
         # Points within the breadth of the fingers, around the grasp's centre line.
         centre_x = 0.5 * (across.min() + across.max())
-        in_band = np.abs(across - centre_x) < HAND.finger_breadth / 2
+        in_band = np.abs(across - centre_x) < HAND.finger_width / 2
         if not in_band.any():
             continue
         along = rel[in_band] @ y

@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from rgbgrasp_env.camera import CameraIntrinsics, cv_to_mujoco
-from rgbgrasp_env.rotations import mat_to_quat
+from rgbgrasp_env.camera import CameraIntrinsics
+from rgbgrasp_task.frames import gl_from_cv
+from rgbgrasp_task.rotations import quaternion_from_matrix
 
 VIEW_CAMERA = "view_camera"
 GROUP_ROBOT, GROUP_OPAQUE, GROUP_TRANSPARENT, GROUP_COLLISION, GROUP_HELPER = 0, 1, 2, 3, 4
@@ -73,7 +74,9 @@ class ViewRenderer:
     def set_camera(self, data: mujoco.MjData, T_world_cam: np.ndarray) -> None:
         """Place the view camera at an OpenCV camera-to-world pose."""
         self.model.cam_pos[self._camera_id] = T_world_cam[:3, 3]
-        self.model.cam_quat[self._camera_id] = mat_to_quat(cv_to_mujoco(T_world_cam[:3, :3]))
+        self.model.cam_quat[self._camera_id] = quaternion_from_matrix(
+            gl_from_cv(T_world_cam[:3, :3])
+        )
         mujoco.mj_camlight(self.model, data)
 
     def render(

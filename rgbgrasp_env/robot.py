@@ -7,7 +7,7 @@ camera placed like a RealSense D415 on a Franka hand. Nothing in the original fi
 
 Frames (metres): the TCP frame has z along the approach direction (out of the palm, between the
 fingers) and y along the finger closing direction; its origin lies between the finger pads,
-`HandGeometry.tcp_to_fingertip` short of the fingertips. The wrist camera frame is OpenCV
+`HandGeometry.tip_z` short of the fingertips. The wrist camera frame is OpenCV
 (x right, y down, z forward) with its optical axis parallel to the TCP's z.
 """
 
@@ -22,8 +22,9 @@ import mink
 import mujoco
 import numpy as np
 
-from rgbgrasp_env.camera import cv_to_mujoco
-from rgbgrasp_env.rotations import mat_to_quat, quat_to_mat
+from rgbgrasp_task.frames import gl_from_cv
+from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
+from rgbgrasp_task.rotations import matrix_from_quaternion, quaternion_from_matrix
 
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
@@ -40,31 +41,9 @@ CAMERA_SITE = "wrist_camera_cv"
 _TCP_QUAT_IN_FLANGE = np.array([np.cos(-np.pi / 8), 0.0, 0.0, np.sin(-np.pi / 8)])
 
 
-@dataclass(frozen=True)
-class HandGeometry:
-    """The Panda hand as this model builds it (metres), in the TCP frame.
-
-    The fingers of the gymnasium-robotics model are 1.75x longer than the real ones (its finger
-    mesh is scaled); the numbers below are measured on the model, not taken from the datasheet.
-    """
-
-    max_width: float = 0.08
-    """Largest opening between the finger pads (each finger slides 0 to 4 cm)."""
-    tcp_z_in_flange: float = 0.22
-    """TCP position along link7's z axis (the flange sits at 0.107)."""
-    tcp_to_fingertip: float = 0.04
-    """How far the fingertips reach beyond the TCP along the approach axis."""
-    tcp_to_palm: float = 0.047
-    """How far behind the TCP the palm's face (where the fingers attach) lies."""
-    finger_thickness: float = 0.025
-    """Extent of a finger along the closing axis (y), outside the opening."""
-    finger_breadth: float = 0.037
-    """Extent of a finger across the closing axis (x)."""
-    palm_size: tuple[float, float, float] = (0.064, 0.208, 0.092)
-    """Extent of the palm's bounding box along TCP x, y, z (it spans z from -0.139 to -0.047)."""
-
-
-HAND = HandGeometry()
+HAND = SIMULATED_PANDA_HAND
+"""The hand as this model builds it: gymnasium-robotics' finger meshes are 1.75x the real ones,
+so the fingers are longer and broader than the Franka Hand's (`rgbgrasp_task.hand`)."""
 
 
 @dataclass(frozen=True)
@@ -112,14 +91,16 @@ def panda_spec(with_actuators: bool = True) -> mujoco.MjSpec:
 def add_tool_frames(flange: mujoco.MjsBody, mount: WristCameraMount = WristCameraMount()) -> None:
     """Add the TCP site, the wrist camera and its OpenCV-axes site to the flange body."""
     tcp_pos = np.array([0.0, 0.0, HAND.tcp_z_in_flange])
-    R_flange_tcp = quat_to_mat(_TCP_QUAT_IN_FLANGE)
+    R_flange_tcp = matrix_from_quaternion(_TCP_QUAT_IN_FLANGE)
     flange.add_site(name=TCP_SITE, pos=tcp_pos, quat=_TCP_QUAT_IN_FLANGE, size=[0.005] * 3)
     cam_pos = tcp_pos + R_flange_tcp @ np.asarray(mount.offset_in_tcp)
     # Camera axes (OpenCV) equal the TCP axes; MuJoCo's camera looks down -z, so flip y and z.
     flange.add_site(
         name=CAMERA_SITE, pos=cam_pos, quat=_TCP_QUAT_IN_FLANGE, size=[0.005] * 3, group=5
     )
-    flange.add_camera(name=CAMERA_NAME, pos=cam_pos, quat=mat_to_quat(cv_to_mujoco(R_flange_tcp)))
+    flange.add_camera(
+        name=CAMERA_NAME, pos=cam_pos, quat=quaternion_from_matrix(gl_from_cv(R_flange_tcp))
+    )
 
 
 @dataclass(frozen=True)

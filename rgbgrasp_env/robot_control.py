@@ -30,7 +30,7 @@ from rgbgrasp_env.robot import (
     TCP_SITE,
     PandaIK,
 )
-from rgbgrasp_env.rotations import mat_to_quat
+from rgbgrasp_task.rotations import quaternion_from_matrix
 
 
 def _roll(deg: float) -> np.ndarray:
@@ -339,7 +339,8 @@ class FlyingHandController(RobotController):
     def place_mount(self, T_world_mount: np.ndarray) -> None:
         """Put the hand's mount at a pose, at rest (the flying hand may jump: it has no arm)."""
         self.data.qpos[self._qpos : self._qpos + 3] = T_world_mount[:3, 3]
-        self.data.qpos[self._qpos + 3 : self._qpos + 7] = mat_to_quat(T_world_mount[:3, :3])
+        rotation = T_world_mount[:3, :3]
+        self.data.qpos[self._qpos + 3 : self._qpos + 7] = quaternion_from_matrix(rotation)
         self.data.qvel[self._dof : self._dof + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 

@@ -27,7 +27,7 @@ from rgbgrasp_env.materials import Material, add_material
 from rgbgrasp_env.objects import ObjectMesh, add_object_body
 from rgbgrasp_env.rendering import GROUP_HELPER, GROUP_OPAQUE, VIEW_CAMERA
 from rgbgrasp_env.robot import FINGER_JOINTS, FLANGE_BODY, panda_spec
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_task.workspace import Workspace
 
 OVERVIEW_CAMERA = "overview"
 PILE_BOX_INNER = 0.22

@@ -50,7 +50,7 @@ def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0
 
 
 def project(points_world: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Project (N, 3) world points to (N, 3) rows of (u, v, z): pixel coordinates and z-depth (m)."""
+    """Project (N, 3) world points to (N, 3) rows (u, v, z): pixel coordinates, z-depth (m)."""
     p = np.asarray(points_world, dtype=float)
     T_cam_world = np.linalg.inv(T_world_cam)
     pc = p @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
@@ -78,5 +78,7 @@ def backproject(
     v, u = np.mgrid[0:h, 0:w].astype(np.float64) * stride
     valid = depth_m > 0
     z = depth_m[valid].astype(np.float64)
-    x_cam = np.stack([(u[valid] - K[0, 2]) / K[0, 0] * z, (v[valid] - K[1, 2]) / K[1, 1] * z, z], -1)
+    x_cam = np.stack(
+        [(u[valid] - K[0, 2]) / K[0, 0] * z, (v[valid] - K[1, 2]) / K[1, 1] * z, z], -1
+    )
     return x_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]

@@ -15,6 +15,7 @@ import numpy as np
 
 from rgbgrasp_task.rotations import pose_from_position_quaternion, quaternion_from_matrix
 
+
 @dataclass(frozen=True)
 class Grasp:
     """One 6-DoF parallel-jaw grasp, in the world frame.

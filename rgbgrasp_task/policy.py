@@ -52,9 +52,7 @@ class Decision:
     the policy estimated it, for the depth RMSE; None if it estimates no depth."""
 
 
-def decide(
-    policy: Any, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None
-) -> Decision:
+def decide(policy: Any, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None) -> Decision:
     """`policy.decide(obs, info)` where the policy has it, else a `Decision` holding only
     `policy.act(obs, info)`. `info` reaches only a policy with `uses_ground_truth`."""
     given = info if getattr(policy, "uses_ground_truth", False) else None

@@ -33,7 +33,9 @@ def resolve_entry_point(spec: str) -> Any:
         try:
             obj = getattr(obj, part)
         except AttributeError:
-            raise ValueError(f"entry point {spec!r}: {module_name!r} has no {attribute!r}") from None
+            raise ValueError(
+                f"entry point {spec!r}: {module_name!r} has no {attribute!r}"
+            ) from None
     return obj
 
 
@@ -45,8 +47,13 @@ def is_entry_point(text: str) -> bool:
 class Registry(Generic[T]):
     """Named entries of one kind (`kind` is used in error messages: "grasp detector")."""
 
-    def __init__(self, kind: str, entries: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self, kind: str, entries: dict[str, Any] | None = None, *, factories: bool = True
+    ) -> None:
         self.kind = kind
+        self.factories = factories
+        """Whether entries are factories (then an entry that is neither callable nor a
+        "module:attribute" string is refused), or records (a method recipe)."""
         self._entries: dict[str, Any] = {}
         for name, entry in (entries or {}).items():
             self.register(name, entry)
@@ -62,6 +69,11 @@ class Registry(Generic[T]):
             raise ValueError(f"a {self.kind} name cannot hold ':' (it marks an entry point)")
         if isinstance(entry, str) and not is_entry_point(entry):
             raise TypeError(f"a {self.kind} given as text must be a 'module:attribute' string")
+        if self.factories and not (callable(entry) or isinstance(entry, str)):
+            raise TypeError(
+                f"a {self.kind} factory must be callable or a 'module:attribute' string, "
+                f"got {type(entry).__name__}"
+            )
         if name in self._entries and not overwrite:
             raise ValueError(f"a {self.kind} named {name!r} is already registered")
         self._entries[name] = entry

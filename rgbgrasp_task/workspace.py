@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -90,6 +90,6 @@ class Workspace:
         return np.all((p >= lo) & (p <= hi), axis=-1)
 
 
-WorkspaceLike = Union[Workspace, Any]
+WorkspaceLike = Any
 """What functions taking a workspace accept: a `Workspace`, anything with `.lower` and `.upper`
 (metres, world), or a `(lower, upper)` pair; `Workspace.coerce` turns it into a `Workspace`."""

@@ -22,8 +22,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import torch
+import tyro
 
-from rgbgrasp_agent.depth_prior.config_cli import parse_config
 from rgbgrasp_agent.depth_prior.interface import DEFAULT_WEIGHTS, save_weights, weights_dir
 from rgbgrasp_agent.depth_prior.model import DepthNet, count_parameters
 from rgbgrasp_agent.depth_prior.train import load_validation_images, run_model_config, validate
@@ -140,7 +140,7 @@ def export(cfg: ExportConfig) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    record = export(parse_config(ExportConfig, argv, description=__doc__))
+    record = export(tyro.cli(ExportConfig, args=argv, description=__doc__))
     print(json.dumps({k: record[k] for k in ("weights", "parameters", "final_metrics")}, indent=2))
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from rgbgrasp_agent.grasping.detector import WorkspaceLike, workspace_bounds
+from rgbgrasp_task.workspace import Workspace, WorkspaceLike
 
 MATERIALS = ("diffuse", "specular", "transparent")
 _MAX_DEPTH_M = 3.0
@@ -137,7 +137,8 @@ class SyntheticSceneRenderer:
         world frame, or a (lower, upper) pair; lower z is the table top)."""
         self.height, self.width = image_size
         self.config = config or SyntheticSceneConfig()
-        self.lower, upper = workspace_bounds(workspace)
+        ws = Workspace.coerce(workspace)
+        self.lower, upper = np.asarray(ws.lower), ws.upper
         self.size = upper - self.lower
         self.table_center = self.lower + np.array([0.5, 0.5, 0.0]) * self.size
 

@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import tyro
 
-from rgbgrasp_agent.depth_prior.config_cli import parse_config
 from rgbgrasp_agent.depth_prior.dataset import DepthPairs, shard_paths
 from rgbgrasp_agent.depth_prior.interface import TorchDepthPrior
 from rgbgrasp_agent.depth_prior.losses import LossWeights, relative_depth_loss
@@ -409,7 +409,7 @@ def train(cfg: TrainConfig, argv: Sequence[str] | None = None) -> dict:
 
 def main(argv: Sequence[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
-    train(parse_config(TrainConfig, argv, description=__doc__), argv)
+    train(tyro.cli(TrainConfig, args=argv, description=__doc__), argv)
 
 
 if __name__ == "__main__":

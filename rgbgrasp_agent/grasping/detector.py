@@ -1,80 +1,38 @@
-"""What a grasp detector is: the `GraspDetector` protocol, its inputs and their validation.
+"""What a grasp detector is: the `GraspDetector` protocol, and the validation of a point cloud
+handed to a detector that works on clouds.
 
-A detector takes a point cloud in the world frame (z up, table top at the workspace's lower z,
-metres), optionally with per-point normals and colours, and the workspace it may grasp in, and
-returns grasps ranked best first. The agent never imports the environment package, so the
-workspace is anything with `lower` and `upper` corners (`rgbgrasp_env.workspace.Workspace` is
-one) or a `(lower, upper)` pair.
+A detector takes the `SceneEstimate` of one observation (`grasping.scene`: the cleaned cloud,
+built lazily on first access; the depth maps it came from with their cameras; the workspace; the
+hand that executes the grasps) and returns grasps ranked best first. The agent never imports the
+environment package: everything here is in the world frame (z up, table top at the workspace's
+lower z), metres.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from rgbgrasp_agent.grasping.grasp import Grasp
-
-
-@runtime_checkable
-class WorkspaceBounds(Protocol):
-    """An axis-aligned box in the world frame, metres; its lower z is the table top."""
-
-    @property
-    def lower(self) -> Sequence[float] | np.ndarray: ...
-
-    @property
-    def upper(self) -> Sequence[float] | np.ndarray: ...
-
-
-WorkspaceLike = WorkspaceBounds | tuple[Sequence[float], Sequence[float]]
+from rgbgrasp_agent.grasping.scene import SceneEstimate
+from rgbgrasp_task.grasp import Grasp
 
 
 @runtime_checkable
 class GraspDetector(Protocol):
-    """Point cloud in, ranked grasps out."""
+    """Scene estimate in, ranked grasps out."""
 
-    def detect(
-        self,
-        points: np.ndarray,
-        workspace: WorkspaceLike,
-        *,
-        normals: np.ndarray | None = None,
-        colors: np.ndarray | None = None,
-        seed: int | None = None,
-    ) -> list[Grasp]:
-        """Grasps on the cloud, best first; an empty list when nothing is graspable.
+    def detect(self, scene: SceneEstimate, *, seed: int | None = None) -> list[Grasp]:
+        """Grasps on the scene, best first; an empty list when nothing is graspable.
 
         Args:
-            points: (N, 3) world-frame positions, metres.
-            workspace: where grasps may be; its lower z is the table top.
-            normals: optional (N, 3) unit surface normals in the world frame.
-            colors: optional (N, 3) colours (uint8 0-255 or float 0-1).
+            scene: the observation's reconstruction: `scene.cloud` (built on first access, so
+                a detector that reads only `scene.depth_maps(stride)` never pays for it),
+                `scene.cam2world_cv`, `scene.intrinsics(stride)`, `scene.workspace`,
+                `scene.hand`.
             seed: seeds any sampling; the same inputs and seed give the same grasps.
         """
         ...
-
-
-def workspace_bounds(workspace: WorkspaceLike) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) corners, (3,) each, of a workspace object or a (lower, upper) pair."""
-    if hasattr(workspace, "lower") and hasattr(workspace, "upper"):
-        lower, upper = workspace.lower, workspace.upper
-    else:
-        try:
-            lower, upper = workspace
-        except (TypeError, ValueError):
-            raise TypeError(
-                "workspace must have .lower and .upper or be a (lower, upper) pair, "
-                f"got {type(workspace).__name__}"
-            ) from None
-    lower = np.asarray(lower, dtype=float).reshape(-1)
-    upper = np.asarray(upper, dtype=float).reshape(-1)
-    if lower.shape != (3,) or upper.shape != (3,):
-        raise ValueError("workspace corners must be 3-vectors")
-    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(upper > lower)):
-        raise ValueError(f"workspace needs finite corners with upper > lower, got {lower}, {upper}")
-    return lower, upper
 
 
 def validate_point_cloud(

@@ -2,17 +2,17 @@
 
 Roles by module: ``encodings`` (hash grid, C++ kernel) -> ``fields`` -> ``samplers`` /
 ``renderers`` / ``losses`` -> ``model`` -> ``trainer`` (``fit``, ``NerfTrainer``), with configs and
-presets in ``config`` and point-cloud utilities and metrics in ``pointcloud``.
+presets in ``config``. Point clouds and depth metrics are torch-free and shared by every method:
+``rgbgrasp_task.point_cloud`` and ``rgbgrasp_task.depth_metrics``.
 
     from rgbgrasp_agent.nerf import Views, fit
     model = fit(Views(rgb, cam2world_cv, intrinsic_cv), prior, "rgbgrasp", workspace=workspace)
     depth = model.render_depth(cam2world_cv[0], intrinsic_cv, H, W)      # (H, W) z-depth, m
-    cloud = model.point_cloud(cam2world_cv, intrinsic_cv, H, W, workspace)  # (N, 3) world
+    # the agent's cloud: rgbgrasp_agent.reconstruction.NerfReconstruction(...).point_cloud(ws)
 
-Depths are each ray's expected z-depth unless ``estimate="median"`` (``render_depth``) or
-``depth_estimate="median"`` (``point_cloud``) asks for the median, which does not smear object
-silhouettes towards the table; the agent's clouds use the median
-(``rgbgrasp_agent.reconstruction.NerfReconstruction``).
+Depths are each ray's expected z-depth unless ``estimate="median"`` (``render_depth``) asks for
+the median, which does not smear object silhouettes towards the table; the agent's clouds use
+the median (``rgbgrasp_agent.reconstruction.NerfReconstruction``).
 """
 
 from .config import PRESETS, LossConfig, NerfConfig, SamplerConfig, TrainerConfig, preset

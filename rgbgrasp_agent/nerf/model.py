@@ -218,37 +218,3 @@ class NerfModel(nn.Module):
         out = self.render_image(cam2world_cv, intrinsic_cv, height, width, stride)
         depth = out["depth"] if estimate == "expected" else out["median_depth"]
         return np.where(out["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)
-
-    def point_cloud(
-        self,
-        cam2world_cv: np.ndarray,
-        intrinsic_cv: np.ndarray,
-        height: int,
-        width: int,
-        workspace,
-        stride: int = 4,
-        min_accumulation: float = 0.7,
-        voxel_size_m: float = 0.002,
-        outlier_neighbours: int = 8,
-        outlier_std: float = 2.0,
-        depth_estimate: Literal["expected", "median"] = "expected",
-    ) -> np.ndarray:
-        """Scene surface points (N, 3) float32, world frame, from depth rendered at the given
-        cameras (V, 4, 4) - usually the training views - cropped to `workspace` (anything with
-        ``.lower`` / ``.upper``), voxel-downsampled, and with floaters removed: rays below
-        `min_accumulation` opacity are dropped, then points whose mean distance to their
-        `outlier_neighbours` nearest neighbours exceeds mean + outlier_std * std."""
-        from rgbgrasp_agent.grasping.point_cloud import voxel_downsample
-
-        from .pointcloud import backproject, crop, remove_outliers
-
-        poses = np.asarray(cam2world_cv).reshape(-1, 4, 4)
-        pts = []
-        for pose in poses:
-            depth = self.render_depth(
-                pose, intrinsic_cv, height, width, stride, min_accumulation, depth_estimate
-            )
-            pts.append(backproject(depth, pose, intrinsic_cv, stride))
-        p = crop(np.concatenate(pts, 0), workspace)
-        p, _ = voxel_downsample(p, voxel_size_m)
-        return remove_outliers(p, outlier_neighbours, outlier_std).astype(np.float32)

@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .views import Views, look_at_cv
+from rgbgrasp_task.frames import look_at
+
+from .views import Views
 
 
 @dataclass(frozen=True)
@@ -177,7 +179,7 @@ def approach_arc(
     z = np.linspace(z_start, z_end, num_views)
     c = np.asarray(center, dtype=float)
     eyes = np.stack([c[0] + radius * np.cos(angles), c[1] + radius * np.sin(angles), z], -1)
-    return np.stack([look_at_cv(e, c) for e in eyes])
+    return np.stack([look_at(e, c) for e in eyes])
 
 
 def circle(
@@ -203,7 +205,7 @@ def circle(
         ],
         -1,
     )
-    return np.stack([look_at_cv(e, c) for e in eyes])
+    return np.stack([look_at(e, c) for e in eyes])
 
 
 def render_views(

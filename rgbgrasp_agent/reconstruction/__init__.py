@@ -1,6 +1,8 @@
 """Scene reconstruction from the wrist camera's views: the `Reconstructor` protocol, the
 built-in reconstructors (NeRF, simulated sensor depth of one view or all views fused, and the
-ground-truth-depth oracle) and the shared point-cloud clean-up.
+ground-truth-depth oracle). The point-cloud clean-up every method shares is
+`rgbgrasp_task.point_cloud.clean_point_cloud`; importing this package loads no torch (the NeRF
+is imported when first built).
 
 Frames and units: world frame (z up, table top at the workspace's lower z), metres; cameras are
 OpenCV camera-to-world poses `cam2world_cv`; depth maps are z-depth in metres, 0 = invalid.
@@ -28,29 +30,23 @@ Your own reconstructor is any object with `uses_ground_truth = False` and
     register_reconstructor("stereo", lambda workspace=None: StereoReconstructor())
 """
 
-from rgbgrasp_agent.reconstruction.base import (
-    Bounds,
-    PointCloudConfig,
-    Reconstruction,
-    Reconstructor,
-    clean_point_cloud,
-    fuse_depth_maps,
-)
+from rgbgrasp_agent.reconstruction.base import Reconstruction, Reconstructor
 from rgbgrasp_agent.reconstruction.depth import (
     DepthMapReconstruction,
     GroundTruthDepthReconstructor,
     SensorDepthReconstructor,
 )
-from rgbgrasp_agent.reconstruction.metrics import reconstruction_depth_rmse
 from rgbgrasp_agent.reconstruction.registry import (
+    RECONSTRUCTORS,
     available_reconstructors,
     make_reconstructor,
     register_reconstructor,
     unregister_reconstructor,
 )
+from rgbgrasp_task.point_cloud import PointCloudConfig, clean_point_cloud, fuse_depth_maps
 
 __all__ = [
-    "Bounds",
+    "RECONSTRUCTORS",
     "DepthMapReconstruction",
     "GroundTruthDepthReconstructor",
     "PointCloudConfig",
@@ -61,7 +57,6 @@ __all__ = [
     "clean_point_cloud",
     "fuse_depth_maps",
     "make_reconstructor",
-    "reconstruction_depth_rmse",
     "register_reconstructor",
     "unregister_reconstructor",
 ]

@@ -9,16 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
-from rgbgrasp_agent.reconstruction.base import (
-    PointCloudConfig,
-    check_views,
-    clean_point_cloud,
-    fuse_depth_maps,
-)
+from rgbgrasp_agent.reconstruction.base import check_views
+from rgbgrasp_task.point_cloud import PointCloudConfig, clean_point_cloud, fuse_depth_maps
+from rgbgrasp_task.workspace import WorkspaceLike
 
 
 @dataclass
@@ -34,7 +31,15 @@ class DepthMapReconstruction:
     config: PointCloudConfig = field(default_factory=PointCloudConfig)
     """Clean-up of the back-projected cloud."""
 
-    def point_cloud(self, workspace: Any) -> np.ndarray:
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(H, W) of the views, pixels."""
+        if not self.depth:
+            raise ValueError("this DepthMapReconstruction holds no depth map")
+        first = next(iter(self.depth.values()))
+        return int(first.shape[0]), int(first.shape[1])
+
+    def point_cloud(self, workspace: WorkspaceLike) -> np.ndarray:
         points = fuse_depth_maps(self.depth, self.cam2world_cv, self.intrinsic_cv)
         return clean_point_cloud(points, workspace, self.config)
 
@@ -134,3 +139,20 @@ def _views_and_depth(
     if depth.shape != (len(poses), h, w):
         raise ValueError(f"{key} must be {(len(poses), h, w)}, got {depth.shape}")
     return poses, k, depth
+
+
+def single_view_sensor_depth(
+    workspace: object = None, **kwargs: object
+) -> SensorDepthReconstructor:
+    """The `rgbd-single` reconstructor (the workspace is not needed for depth maps)."""
+    return SensorDepthReconstructor(mode="single", **kwargs)
+
+
+def fused_sensor_depth(workspace: object = None, **kwargs: object) -> SensorDepthReconstructor:
+    """The `rgbd-fused` reconstructor (the workspace is not needed for depth maps)."""
+    return SensorDepthReconstructor(mode="fused", **kwargs)
+
+
+def ground_truth_depth(workspace: object = None, **kwargs: object) -> GroundTruthDepthReconstructor:
+    """The `gt-depth` ORACLE reconstructor (the workspace is not needed for depth maps)."""
+    return GroundTruthDepthReconstructor(**kwargs)

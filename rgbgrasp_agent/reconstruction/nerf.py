@@ -1,8 +1,9 @@
 """NeRF reconstruction (RGBGrasp and its ablations): one NeRF fitted per observation with
 `rgbgrasp_agent.nerf.fit` on RGB, poses and intrinsics only, what a real robot has.
 
-The cloud is depth rendered at the observation's own views and back-projected
-(`NerfModel.point_cloud`), then capped like every other method's. Presets that use the depth rank
+The cloud is depth rendered at the observation's own views (rays less opaque than
+`min_accumulation` give none), back-projected, and cleaned like every other method's
+(`rgbgrasp_task.point_cloud.clean_point_cloud`). Presets that use the depth rank
 loss need a monocular depth prior: a callable `rgb (H, W, 3) uint8 -> (H, W) relative depth`, or
 the one `rgbgrasp_agent.depth_prior` ships.
 """
@@ -15,7 +16,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rgbgrasp_agent.reconstruction.base import Bounds, PointCloudConfig, cap_points, check_views
+from rgbgrasp_agent.reconstruction.base import check_views
+from rgbgrasp_task.frames import backproject
+from rgbgrasp_task.options import replace_nested
+from rgbgrasp_task.point_cloud import PointCloudConfig, clean_point_cloud
+from rgbgrasp_task.workspace import Workspace, WorkspaceLike
 
 
 def shipped_prior_path() -> Any:
@@ -67,23 +72,33 @@ class NerfReconstruction:
     """Which depth of each ray's weights the cloud and `depth_maps` are made of
     (`NerfModel.render_depth`)."""
 
-    def point_cloud(self, workspace: Any) -> np.ndarray:
-        bounds = Bounds.of(workspace)
-        margin = self.config.crop_margin_m  # as every method crops (the NeRF box may be smaller)
-        points = self.model.point_cloud(
-            self.cam2world_cv,
-            self.intrinsic_cv,
-            self.height,
-            self.width,
-            Bounds(bounds.lower - margin, bounds.upper + margin),
-            stride=self.cloud_stride,
-            min_accumulation=self.min_accumulation,
-            voxel_size_m=self.config.voxel_size_m,
-            outlier_neighbours=self.config.outlier_neighbours,
-            outlier_std=self.config.outlier_std,
-            depth_estimate=self.depth_estimate,
-        ).astype(np.float64)
-        return cap_points(points, self.config)
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(H, W) of the training views, pixels."""
+        return self.height, self.width
+
+    def surface_points(self) -> np.ndarray:
+        """(N, 3) world points of the depth rendered at every `cloud_stride`-th pixel of the
+        training views, rays less opaque than `min_accumulation` left out; not cleaned."""
+        points = []
+        for pose in self.cam2world_cv:
+            depth = self.model.render_depth(
+                pose,
+                self.intrinsic_cv,
+                self.height,
+                self.width,
+                self.cloud_stride,
+                self.min_accumulation,
+                self.depth_estimate,
+            )
+            points.append(backproject(depth, pose, self.intrinsic_cv, self.cloud_stride))
+        return np.concatenate(points) if points else np.zeros((0, 3))
+
+    def point_cloud(self, workspace: WorkspaceLike) -> np.ndarray:
+        cloud = clean_point_cloud(self.surface_points(), workspace, self.config)
+        # Rounded to float32 as the clouds of the logged benchmark rounds were, so that the
+        # same NeRF gives the same grasps as it did there.
+        return cloud.astype(np.float32).astype(np.float64)
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
         return {
@@ -125,6 +140,8 @@ class NerfReconstructor:
             tried), which is why the clutter benchmark trains from scratch. `reset()` (called
             by `GraspingAgent.reset` at the start of a round) forgets the previous
             reconstruction; `benchmarks/nerf_warm_start.py` measures it against from-scratch.
+        **config_overrides: fields of the `NerfConfig` by dotted key (`trainer.steps=200`,
+            `loss.rank_weight=0.05`), applied to the preset.
     """
 
     uses_ground_truth = False
@@ -139,14 +156,17 @@ class NerfReconstructor:
         config_cloud: PointCloudConfig | None = None,
         warm_start_steps: int | None = None,
         depth_estimate: Literal["expected", "median"] = "median",
+        **config_overrides: Any,
     ) -> None:
         from rgbgrasp_agent.nerf import preset
         from rgbgrasp_agent.nerf.model import DEPTH_ESTIMATES
 
         if workspace is None:
             raise ValueError("NerfReconstructor needs the workspace its NeRF box is built around")
-        self.nerf_config = preset(config) if isinstance(config, str) else config
-        self.bounds = Bounds.of(workspace)
+        nerf_config = preset(config) if isinstance(config, str) else config
+        # Dotted keys reach nested settings: NerfReconstructor(..., **{"trainer.steps": 200}).
+        self.nerf_config = replace_nested(nerf_config, config_overrides)
+        self.bounds = Workspace.coerce(workspace)
         if self.nerf_config.loss.rank_weight > 0 and prior is None:
             prior = load_shipped_prior()
         self.prior = prior

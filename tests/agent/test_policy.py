@@ -9,11 +9,14 @@ import pytest
 from rgbgrasp_agent.grasping import Grasp
 from rgbgrasp_agent.policy import (
     METHODS,
+    SELECT_RULES,
     GraspingAgent,
+    Method,
     available_methods,
     feasible,
     make_agent,
     method_unavailable_reason,
+    register_method,
     select_best_feasible,
 )
 from rgbgrasp_agent.reconstruction import (
@@ -23,6 +26,7 @@ from rgbgrasp_agent.reconstruction import (
     register_reconstructor,
     unregister_reconstructor,
 )
+from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
 
 WORKSPACE = ((0.30, -0.15, 0.0), (0.60, 0.15, 0.30))
 K = np.array([[50.0, 0.0, 31.5], [0.0, 50.0, 23.5], [0.0, 0.0, 1.0]])
@@ -54,8 +58,8 @@ class ListDetector:
     def __init__(self, grasps):
         self.grasps, self.clouds = list(grasps), []
 
-    def detect(self, points, workspace, *, normals=None, colors=None, seed=None):
-        self.clouds.append(points)
+    def detect(self, scene, *, seed=None):
+        self.clouds.append(scene.cloud.points)
         return list(self.grasps)
 
 
@@ -135,8 +139,8 @@ def test_methods_by_name_and_the_missing_prior():
     assert make_agent("gt-depth", WORKSPACE, detector=detector).uses_ground_truth
     agent = make_agent("rgbd-single", WORKSPACE, detector=detector)
     assert agent.reconstructor.mode == "single" and agent.detector is detector
-    with pytest.raises(KeyError, match="choose from"):
-        make_agent("vgn", WORKSPACE, detector=detector)
+    with pytest.raises(KeyError, match="no method named 'nope'"):
+        make_agent("nope", WORKSPACE, detector=detector)
     if "rgbgrasp" not in available_methods():
         reason = method_unavailable_reason("rgbgrasp")
         assert "weights" in reason and "rgbgrasp-no-rank" in reason
@@ -175,3 +179,75 @@ def test_rgbgrasp_builds_with_a_user_prior():
     assert agent.reconstructor.nerf_config.loss.rank_weight > 0
     ngp = make_agent("instant-ngp", WORKSPACE, detector=ListDetector([]))
     assert ngp.reconstructor.nerf_config.name == "instant-ngp" and ngp.reconstructor.prior is None
+
+
+class DepthOnlyDetector:
+    """Reads the depth maps and their cameras, never the cloud (as a TSDF detector does)."""
+
+    def __init__(self):
+        self.seen = []
+
+    def detect(self, scene, *, seed=None):
+        depth = scene.depth_maps(2)
+        self.seen.append((depth, scene.intrinsics(2), scene.cam2world_cv, scene.hand))
+        return [_grasp([0.45, 0.0, 0.02], 0.5)]
+
+
+def test_a_depth_detector_gets_depth_maps_and_cameras_and_no_cloud_is_built():
+    detector = DepthOnlyDetector()
+    agent = GraspingAgent(
+        SensorDepthReconstructor("single"), detector, WORKSPACE, hand=SIMULATED_PANDA_HAND
+    )
+    plan = agent.decide(_obs())
+    depth, k, poses, hand = detector.seen[0]
+    assert set(depth) == {0} and depth[0].shape == (24, 32)
+    np.testing.assert_allclose(k[0, 0], K[0, 0] / 2)
+    assert poses.shape == (1, 4, 4) and hand is SIMULATED_PANDA_HAND
+    assert not plan.scene.cloud_built and plan.num_points is None and plan.timing["cloud_s"] == 0
+    assert plan.grasp is not None and plan.score == 0.5
+
+
+def test_a_reconstructor_with_inner_wraps_the_methods_own():
+    class Halved:
+        uses_ground_truth = False
+
+        def __init__(self, inner, workspace=None):
+            self.inner = inner
+
+        def reconstruct(self, obs):
+            return self.inner.reconstruct(obs)
+
+    register_reconstructor("halved", Halved)
+    try:
+        agent = make_agent("rgbd-single", WORKSPACE, reconstructor="halved")
+    finally:
+        unregister_reconstructor("halved")
+    assert isinstance(agent.reconstructor, Halved)
+    assert agent.reconstructor.inner.mode == "single"
+
+
+def test_registered_methods_are_recipes_of_named_parts():
+    register_method(
+        "rgbd-top4",
+        Method("rgbd-fused", detector="antipodal", detector_options={"top_k": 4}, select="best"),
+    )
+    try:
+        agent = make_agent("rgbd-top4", WORKSPACE)
+        assert agent.reconstructor.mode == "fused" and agent.detector.config.top_k == 4
+        assert agent.select is SELECT_RULES.get("best")
+        with pytest.raises(ValueError, match="already registered"):
+            register_method("rgbd-top4", Method("rgbd-single"))
+    finally:
+        METHODS.unregister("rgbd-top4")
+
+
+def test_dotted_options_reach_nested_nerf_settings():
+    agent = make_agent(
+        "instant-ngp",
+        WORKSPACE,
+        reconstructor_options={"trainer.steps": 7, "loss.distortion_weight": 0.0},
+    )
+    config = agent.reconstructor.nerf_config
+    assert config.trainer.steps == 7 and config.loss.distortion_weight == 0.0
+    with pytest.raises(ValueError, match="no field"):
+        make_agent("instant-ngp", WORKSPACE, reconstructor_options={"trainer.stepz": 7})

@@ -8,8 +8,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rgbgrasp_env  # noqa: F401  (registers the ids)
-from rgbgrasp_env.camera import backproject, look_at
-from rgbgrasp_env.clutter_removal_env import TrajectoryUnreachableError, grasp_action
+from rgbgrasp_task.frames import backproject, look_at
+from rgbgrasp_env.clutter_removal_env import TrajectoryUnreachableError
+from rgbgrasp_task.grasp import grasp_action
 from rgbgrasp_env.oracle_grasps import top_down_grasp
 
 IDS = ["RGBGrasp/Pile-v0", "RGBGrasp/Packed-v0"]
@@ -66,7 +67,7 @@ def test_views_project_table_pixels_onto_the_table():
     for v in range(len(obs["rgb"])):
         table = (info["gt_segmentation"][v] == 0) & (info["gt_depth"][v] > 0)
         depth = np.where(table, info["gt_depth"][v], 0.0)
-        points = backproject(depth, K, obs["cam2world_cv"][v])
+        points = backproject(depth, obs["cam2world_cv"][v], K)
         near = np.linalg.norm(points[:, :2] - env.unwrapped.workspace.table_center[:2], axis=1)
         assert np.abs(points[near < 0.3, 2]).max() < 2e-3
 

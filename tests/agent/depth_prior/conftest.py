@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from benchmarks.depth_prior_data import DatasetConfig, generate  # noqa: E402
-from rgbgrasp_env.workspace import Workspace  # noqa: E402
+from rgbgrasp_task.workspace import Workspace  # noqa: E402
 
 
 @pytest.fixture(scope="session")

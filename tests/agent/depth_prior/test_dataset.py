@@ -5,9 +5,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from benchmarks.depth_prior_data import DatasetConfig, generate, look_at_cv, random_poses_around
+from benchmarks.depth_prior_data import (
+    DatasetConfig,
+    generate,
+    look_at_with_roll,
+    random_poses_around,
+)
 from rgbgrasp_agent.depth_prior.dataset import DepthPairs
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_task.workspace import Workspace
 
 
 def test_synthetic_depth_is_metric_and_sees_transparent_objects_solid(scene_320x240) -> None:
@@ -70,14 +75,14 @@ def test_shards_are_reproducible_and_generation_resumes(tmp_path) -> None:
 
 def test_look_at_is_an_opencv_pose_aimed_at_the_target() -> None:
     eye, target = np.array([0.2, -0.3, 0.5]), np.array([0.45, 0.0, 0.05])
-    T = look_at_cv(eye, target, roll_rad=0.3)
+    T = look_at_with_roll(eye, target, roll_rad=0.3)
     R = T[:3, :3]
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
     assert np.linalg.det(R) > 0.999
     forward = (target - eye) / np.linalg.norm(target - eye)
     np.testing.assert_allclose(R[:, 2], forward, atol=1e-12)
     # Without roll, image "down" (+y) points down in the world.
-    assert look_at_cv(eye, target)[:3, 1][2] < 0
+    assert look_at_with_roll(eye, target)[:3, 1][2] < 0
     poses = random_poses_around(np.random.default_rng(0), 8, Workspace(), T[None])
     aim = Workspace().table_center + np.array([0.0, 0.0, 0.04])
     for P in poses:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rgbgrasp_env.workspace import Workspace
+from rgbgrasp_task.workspace import Workspace
 
 
 @pytest.fixture

@@ -14,6 +14,21 @@ from rgbgrasp_agent.grasping import (
     unregister_detector,
 )
 from rgbgrasp_agent.grasping.antipodal import AntipodalGraspDetector
+from rgbgrasp_agent.grasping.scene import PointCloud, SceneEstimate
+from rgbgrasp_task.hand import PANDA_HAND
+
+
+def scene_of(points, workspace) -> SceneEstimate:
+    """A scene estimate holding only a cloud (no depth maps)."""
+    return SceneEstimate(
+        cam2world_cv=np.eye(4)[None],
+        intrinsic_cv=np.eye(3),
+        image_size=(1, 1),
+        depth_maps=lambda stride: {},
+        cloud=lambda: PointCloud(points),
+        workspace=workspace,
+        hand=PANDA_HAND,
+    )
 
 
 class FixedDetector:
@@ -22,7 +37,8 @@ class FixedDetector:
     def __init__(self, width: float = 0.05):
         self.width = width
 
-    def detect(self, points, workspace, *, normals=None, colors=None, seed=None):
+    def detect(self, scene, *, seed=None):
+        points = scene.cloud.points
         top = points[np.argmax(points[:, 2])]
         pose = np.eye(4)
         pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
@@ -50,7 +66,8 @@ def test_register_and_make_a_user_detector(fixed_name, workspace):
     register_detector(fixed_name, FixedDetector)
     assert fixed_name in available_detectors()
     detector = make_detector(fixed_name, width=0.03)
-    grasps = detector.detect(np.array([[0.4, 0.0, 0.05], [0.4, 0.0, 0.02]]), workspace)
+    points = np.array([[0.4, 0.0, 0.05], [0.4, 0.0, 0.02]])
+    grasps = detector.detect(scene_of(points, workspace))
     assert grasps[0].width == 0.03
     np.testing.assert_allclose(grasps[0].position, [0.4, 0.0, 0.05])
 
@@ -79,3 +96,8 @@ def test_factories_must_return_detectors(fixed_name):
         make_detector(fixed_name)
     with pytest.raises(TypeError):
         register_detector("bad", 42)  # type: ignore[arg-type]
+
+
+def test_an_unregistered_entry_point_is_a_detector_too():
+    detector = make_detector("rgbgrasp_agent.grasping.antipodal:AntipodalGraspDetector", top_k=3)
+    assert isinstance(detector, AntipodalGraspDetector) and detector.config.top_k == 3

@@ -9,7 +9,6 @@ import torch
 
 from rgbgrasp_agent.nerf import synthetic
 from rgbgrasp_agent.nerf.fields import trunc_exp
-from rgbgrasp_agent.nerf.pointcloud import workspace_pixels
 from rgbgrasp_agent.nerf.renderers import (
     compute_weights,
     render_accumulation,
@@ -19,6 +18,7 @@ from rgbgrasp_agent.nerf.renderers import (
 )
 from rgbgrasp_agent.nerf.samplers import bin_deltas, sample_points, uniform_bins
 from rgbgrasp_agent.nerf.views import Box, camera_rays, intersect_box
+from rgbgrasp_task.depth_metrics import workspace_pixels
 
 
 def test_weights_sum_to_at_most_one_and_match_closed_form():

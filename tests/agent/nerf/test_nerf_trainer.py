@@ -12,8 +12,10 @@ import torch
 from rgbgrasp_agent.nerf import NerfTrainer, Views, fit, preset
 from rgbgrasp_agent.nerf.config import PRESETS
 from rgbgrasp_agent.nerf.encodings import HashGridConfig
-from rgbgrasp_agent.nerf.pointcloud import workspace_pixels
 from rgbgrasp_agent.nerf.views import Box, ends_on_ground
+from rgbgrasp_agent.reconstruction.nerf import NerfReconstruction
+from rgbgrasp_task.depth_metrics import workspace_pixels
+from rgbgrasp_task.point_cloud import PointCloudConfig
 
 
 def _small(name: str, rays: int = 512, **trainer) -> object:
@@ -243,14 +245,15 @@ def test_views_of_another_size_are_rejected(plane_scene_views, workspace):
 def test_point_cloud_is_cropped_to_the_workspace(plane_scene_views, workspace):
     views, _ = plane_scene_views
     model = fit(views, None, _small("rgbgrasp-no-rank", rays=256), workspace=workspace, steps=20)
-    pts = model.point_cloud(
+    pts = NerfReconstruction(
+        model,
         views.cam2world_cv[:4],
         views.intrinsic_cv,
         views.height,
         views.width,
-        workspace,
-        stride=2,
+        cloud_stride=2,
         min_accumulation=0.05,
-    )
+        config=PointCloudConfig(crop_margin_m=0.0),
+    ).point_cloud(workspace)
     assert pts.ndim == 2 and pts.shape[1] == 3 and len(pts) > 20
     assert np.all(pts >= workspace.lower - 1e-6) and np.all(pts <= workspace.upper + 1e-6)

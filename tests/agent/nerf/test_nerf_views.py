@@ -12,8 +12,8 @@ from rgbgrasp_agent.nerf.views import (
     camera_rays,
     ends_on_ground,
     intersect_box,
-    look_at_cv,
 )
+from rgbgrasp_task.frames import look_at
 
 
 def _k():
@@ -21,7 +21,7 @@ def _k():
 
 
 def test_camera_ray_reaches_a_known_point_at_its_z_depth():
-    pose = look_at_cv(np.array([0.0, -0.5, 0.4]), np.array([0.1, 0.0, 0.0]))
+    pose = look_at(np.array([0.0, -0.5, 0.4]), np.array([0.1, 0.0, 0.0]))
     point = np.array([0.12, 0.03, 0.05])
     cam = np.linalg.inv(pose) @ np.append(point, 1.0)
     k = _k()
@@ -36,7 +36,7 @@ def test_camera_ray_reaches_a_known_point_at_its_z_depth():
 
 
 def test_look_at_is_opencv():
-    pose = look_at_cv(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.01, 0.0]))
+    pose = look_at(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.01, 0.0]))
     np.testing.assert_allclose(
         pose[:3, 2], [0, 0.01, -1] / np.linalg.norm([0, 0.01, -1]), atol=1e-6
     )

@@ -10,8 +10,8 @@ from rgbgrasp_agent.reconstruction import (
     PointCloudConfig,
     available_reconstructors,
     make_reconstructor,
-    reconstruction_depth_rmse,
 )
+from rgbgrasp_task.depth_metrics import depth_maps_rmse
 
 WORKSPACE = ((0.30, -0.15, 0.0), (0.60, 0.15, 0.30))
 H, W = 48, 64
@@ -90,18 +90,18 @@ def test_gt_oracle_needs_gt_depth_and_is_marked_as_ground_truth():
     with pytest.raises(ValueError, match="ground truth"):
         oracle.reconstruct(obs)
     rec = oracle.reconstruct({**obs, "gt_depth": depth})
-    assert reconstruction_depth_rmse(rec, depth, obs["cam2world_cv"], K, WORKSPACE) == 0.0
+    assert depth_maps_rmse(rec.depth_maps(), depth, obs["cam2world_cv"], K, WORKSPACE) == 0.0
 
 
 def test_depth_rmse_of_an_offset_and_of_holes():
     obs, depth = _observation()
     obs["sensor_depth"] = depth + 0.01
     rec = make_reconstructor("rgbd-fused").reconstruct(obs)
-    rmse = reconstruction_depth_rmse(rec, depth, obs["cam2world_cv"], K, WORKSPACE, stride=2)
+    rmse = depth_maps_rmse(rec.depth_maps(2), depth, obs["cam2world_cv"], K, WORKSPACE, stride=2)
     assert rmse == pytest.approx(0.01, abs=1e-6)
     # A pixel with no estimate counts as a 0.1 m error.
     obs["sensor_depth"] = np.zeros_like(depth)
     rec = make_reconstructor("rgbd-fused").reconstruct(obs)
-    rmse = reconstruction_depth_rmse(rec, depth, obs["cam2world_cv"], K, WORKSPACE)
+    rmse = depth_maps_rmse(rec.depth_maps(), depth, obs["cam2world_cv"], K, WORKSPACE)
     assert rmse == pytest.approx(0.1)
     assert len(rec.point_cloud(WORKSPACE)) == 0

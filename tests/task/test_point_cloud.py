@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rgbgrasp_agent.grasping.point_cloud import (
+from rgbgrasp_task.point_cloud import (
     estimate_normals,
     radius_inlier_mask,
     voxel_downsample,

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from rgbgrasp_agent.grasping import (
-    Grasp,
+from rgbgrasp_task.grasp import Grasp, grasp_action, no_grasp_action, parse_action
+from rgbgrasp_task.rotations import (
+    frame_from_axes,
     matrix_from_quaternion,
     pose_from_position_quaternion,
     position_quaternion_from_pose,
     quaternion_from_matrix,
 )
-from rgbgrasp_agent.grasping.grasp import frame_from_axes
 
 
 def test_quaternion_matches_scipy_and_round_trips():
@@ -94,3 +94,18 @@ def test_frame_from_axes_orthonormalises_closing():
     assert np.linalg.det(r) > 0
     with pytest.raises(ValueError):
         frame_from_axes([0, 0, 1], [0, 0, 2])
+
+
+def test_actions_round_trip_and_bad_no_grasp_flags_are_refused():
+    pose = pose_from_position_quaternion([0.4, 0.0, 0.05], [0.0, 1.0, 0.0, 0.0])
+    grasp = Grasp(pose, 0.05, 0.9)
+    for action in (grasp_action(grasp), grasp_action(pose, 0.05)):
+        pose7, width, no_grasp = parse_action(action)
+        np.testing.assert_allclose(pose7, grasp.pose7())
+        assert width == 0.05 and not no_grasp
+    assert parse_action(no_grasp_action())[2]
+    for flag in (2, 0.5, -1, [0, 1]):
+        with pytest.raises(ValueError, match="no_grasp must be 0 or 1"):
+            parse_action({**no_grasp_action(), "no_grasp": flag})
+    with pytest.raises(ValueError, match="width"):
+        grasp_action(pose)

@@ -1,0 +1,78 @@
+"""The objects of the clutter scenes: a procedural train/test set, user meshes, and MuJoCo bodies.
+
+Every object is an `ObjectMesh` (`mesh`): a textured visual mesh plus convex collision pieces, both
+in the object frame (metres; origin at the centre of the bounding box's bottom face, z up, so
+z = 0 is the face it rests on when upright). The built-in set (`procedural`) is generated with
+trimesh from a seed in nine families; user meshes come from a folder (`mesh_folder`); cups, bowls
+and concave user meshes are decomposed with CoACD (`decomposition`), whose results are cached on
+disk (`$RGBGRASP_CACHE`, default `~/.cache/rgbgrasp`) because it takes seconds per mesh; shared
+mesh operations live in `geometry`; `add_object_body` (`bodies`) puts an object into a
+`mujoco.MjSpec` as a free body. Every public name of these modules is re-exported here.
+"""
+
+from rgbgrasp_env.objects.bodies import (
+    COLLISION_GEOM_GROUP,
+    OBJECT_CONDIM,
+    OBJECT_FRICTION,
+    OBJECT_SOLIMP,
+    OBJECT_SOLREF,
+    add_object_body,
+)
+from rgbgrasp_env.objects.decomposition import (
+    COACD_PARAMS,
+    MAX_CONVEX_PARTS,
+    REPAIR_RESOLUTION,
+    cache_dir,
+    convex_decomposition,
+)
+from rgbgrasp_env.objects.geometry import TEXTURE_TILE_M
+from rgbgrasp_env.objects.geometry import _recentre as _recentre  # used by the tests
+from rgbgrasp_env.objects.geometry import _rests_upright as _rests_upright  # used by the tests
+from rgbgrasp_env.objects.mesh import (
+    GRIPPER_MAX_OPENING_M,
+    MASS_RANGE_KG,
+    MeshLoadError,
+    ObjectMesh,
+)
+from rgbgrasp_env.objects.mesh_folder import MESH_SUFFIXES, FitMode, load_mesh_folder
+from rgbgrasp_env.objects.procedural import (
+    DEFAULT_PER_FAMILY,
+    DENSITY_RANGE_KG_M3,
+    FAMILIES,
+    FAMILY_BUILDERS,
+    Shape,
+    Split,
+    make_object,
+    procedural_object_set,
+)
+from rgbgrasp_env.objects.procedural import _revolved as _revolved  # used by the tests
+
+__all__ = [
+    "COACD_PARAMS",
+    "COLLISION_GEOM_GROUP",
+    "DEFAULT_PER_FAMILY",
+    "DENSITY_RANGE_KG_M3",
+    "FAMILIES",
+    "FAMILY_BUILDERS",
+    "GRIPPER_MAX_OPENING_M",
+    "MASS_RANGE_KG",
+    "MAX_CONVEX_PARTS",
+    "MESH_SUFFIXES",
+    "OBJECT_CONDIM",
+    "OBJECT_FRICTION",
+    "OBJECT_SOLIMP",
+    "OBJECT_SOLREF",
+    "REPAIR_RESOLUTION",
+    "TEXTURE_TILE_M",
+    "FitMode",
+    "MeshLoadError",
+    "ObjectMesh",
+    "Shape",
+    "Split",
+    "add_object_body",
+    "cache_dir",
+    "convex_decomposition",
+    "load_mesh_folder",
+    "make_object",
+    "procedural_object_set",
+]
