@@ -86,11 +86,11 @@ def main() -> None:
         # Oversample: table points under the objects are dropped; then keep exactly n.
         cloud = sample_scene(shapes, int(1.2 * n), scene_rng, noise_std=0.0015)
         cloud = cloud[scene_rng.choice(len(cloud), size=min(n, len(cloud)), replace=False)]
-        detector.detect(cloud, workspace)  # warm-up: imports, allocator
+        detector.detect_points(cloud, workspace)  # warm-up: imports, allocator
         wall, cpu = [], []
         for _ in range(args.repeats):
             w0, c0 = time.perf_counter(), time.process_time()
-            grasps = detector.detect(cloud, workspace)
+            grasps = detector.detect_points(cloud, workspace)
             wall.append(time.perf_counter() - w0)
             cpu.append(time.process_time() - c0)
         row = {

@@ -22,11 +22,7 @@ from rgbgrasp_agent.nerf import NerfTrainer, synthetic
 from rgbgrasp_agent.nerf.encodings import HashEncoding, HashGridConfig, load_kernel
 from rgbgrasp_agent.nerf.fields import FieldConfig, NerfField
 from rgbgrasp_agent.nerf.views import Box
-
-
-class DefaultWorkspace:
-    lower = np.array([0.30, -0.15, 0.0])
-    upper = np.array([0.60, 0.15, 0.30])
+from rgbgrasp_task.workspace import Workspace
 
 
 def best_of(fn, repeats: int) -> float:
@@ -56,7 +52,7 @@ def mlp_rate(dtype: str, n: int, repeats: int) -> float:
     cfg = FieldConfig(
         grid=HashGridConfig(num_levels=12, log2_hashmap_size=10, max_resolution=16), mlp_dtype=dtype
     )
-    field = NerfField(cfg, Box.around(DefaultWorkspace()))
+    field = NerfField(cfg, Box.around(Workspace()))
     x = torch.rand(n, 3) * 0.3 + torch.tensor([0.3, -0.15, 0.0])
     d = torch.nn.functional.normalize(torch.randn(n, 3), dim=-1)
 
@@ -84,7 +80,7 @@ def training_views():
 def step_seconds(preset: str, steps: int, views, prior) -> float:
     """Median seconds of one training step of a preset on `views`, timed after the occupancy
     grid's warm-up (so culling is on for `instant-ngp`)."""
-    trainer = NerfTrainer(preset, Box.around(DefaultWorkspace()), prior)
+    trainer = NerfTrainer(preset, Box.around(Workspace()), prior)
     trainer.add_views(views)
     sampler = trainer.config.sampler
     warmup = sampler.occupancy_warmup_steps + 1 if sampler.kind == "occupancy" else 3

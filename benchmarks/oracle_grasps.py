@@ -18,8 +18,8 @@ import numpy as np
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import write_results
-from rgbgrasp_task.grasp import grasp_action
 from rgbgrasp_env.oracle_grasps import top_down_grasp
+from rgbgrasp_task.grasp import grasp_action
 
 
 def run(materials: str, seeds: int, robot: str) -> dict:

@@ -196,7 +196,12 @@ class GraspingAgent:
 
     def decide(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:
         """Decide on one observation; `info` is read only by a ground-truth oracle reconstructor
-        (and must then hold `gt_depth`), never by any other."""
+        (and must then hold `gt_depth`), never by any other.
+
+        A "no grasp" decision says why (`no_grasp_reason`): the reconstruction's own
+        `failure_reason` where it has one (e.g. "featureless_views": views without texture, on
+        which a NeRF is not trained), "empty_cloud" (no surface in the workspace),
+        "no_grasp_detected" or "none_feasible" (no detected grasp the robot can execute)."""
         if self.uses_ground_truth:
             if info is None or "gt_depth" not in info:
                 raise ValueError(
@@ -208,7 +213,8 @@ class GraspingAgent:
         reconstruction = self.reconstructor.reconstruct(obs)
         t1 = time.perf_counter()
         scene = self.scene_estimate(reconstruction, obs)
-        grasps = self.detector.detect(scene, seed=self.detect_seed)
+        failed = getattr(reconstruction, "failure_reason", "")
+        grasps = [] if failed else self.detector.detect(scene, seed=self.detect_seed)
         t2 = time.perf_counter()
         num_points = len(scene.cloud) if scene.cloud_built else None
         # An empty cloud is "nothing seen", whatever a detector made of it.
@@ -220,7 +226,9 @@ class GraspingAgent:
             "select_s": time.perf_counter() - t2,
         }
         if grasp is None:
-            if num_points == 0:
+            if failed:
+                reason = failed
+            elif num_points == 0:
                 reason = "empty_cloud"
             else:
                 reason = "none_feasible" if grasps else "no_grasp_detected"

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rgbgrasp_agent.grasping.grasp import Grasp
-from rgbgrasp_agent.grasping.hand import PANDA_HAND, HandGeometry
+from rgbgrasp_task.grasp import Grasp
+from rgbgrasp_task.hand import PANDA_HAND, HandGeometry
 
 
 def hand_boxes(width: float, hand: HandGeometry = PANDA_HAND, sweep: float = 0.0) -> np.ndarray:

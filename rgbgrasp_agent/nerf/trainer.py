@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from rgbgrasp_task.workspace import WorkspaceLike
+
 from .config import NerfConfig, preset
 from .losses import depth_rank_loss, distortion_loss, interlevel_loss, photometric_loss
 from .model import NerfModel
@@ -429,7 +431,7 @@ def fit(
     prior: DepthPrior | None = None,
     config: NerfConfig | str = "rgbgrasp",
     box: Box | None = None,
-    workspace=None,
+    workspace: WorkspaceLike | None = None,
     steps: int | None = None,
     init: NerfModel | None = None,
 ) -> NerfModel:
@@ -440,8 +442,9 @@ def fit(
         prior: monocular depth prior for the rank loss (required by ``rgbgrasp``).
         config: a ``NerfConfig`` or a preset name (``rgbgrasp``, ``rgbgrasp-no-rank``,
             ``instant-ngp``).
-        box: the NeRF's bounding box; or give `workspace` (``.lower``/``.upper``) and the box is
-            ``Box.around(workspace, config.box_margin_m, config.box_below_m)``.
+        box: the NeRF's bounding box; or give `workspace` (a `Workspace` or a (lower, upper)
+            pair) and the box is ``Box.around(workspace, config.box_margin_m,
+            config.box_below_m)``.
         steps: overrides ``config.trainer.steps``.
         init: warm start from this model (copied), e.g. the round's previous reconstruction.
     """

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from rgbgrasp_task.workspace import Workspace, WorkspaceLike
+
 
 @dataclass(frozen=True)
 class Views:
@@ -114,15 +116,16 @@ class Box:
         return float(self.size.max())
 
     @staticmethod
-    def around(workspace: Any, margin: float = 0.03, below: float = 0.02) -> Box:
-        """The box for a tabletop workspace (anything with ``.lower`` and ``.upper``).
+    def around(workspace: WorkspaceLike, margin: float = 0.03, below: float = 0.02) -> Box:
+        """The box for a tabletop workspace (a `Workspace`, or anything `Workspace.coerce` takes).
 
         It grows the workspace by `margin` metres sideways and on top, and adds `below` metres
         under the table top so the table surface lies inside the box, not on its face.
         """
-        lo = np.asarray(workspace.lower, dtype=np.float64) - margin
-        hi = np.asarray(workspace.upper, dtype=np.float64) + margin
-        table_z = float(np.asarray(workspace.lower, dtype=np.float64)[2])
+        ws = Workspace.coerce(workspace)
+        lo = np.asarray(ws.lower, dtype=np.float64) - margin
+        hi = ws.upper + margin
+        table_z = float(ws.lower[2])
         lo[2] = table_z - below
         return Box(lo, hi, table_z)
 

@@ -6,7 +6,9 @@ views: `rgb` (V, H, W, 3) uint8, `cam2world_cv` (V, 4, 4) OpenCV camera-to-world
 float32 z-depth in metres with 0 = invalid) into a `Reconstruction`: depth maps at the
 observation's cameras (for depth-based detectors and the depth RMSE metric) and a world-frame
 point cloud for cloud-based detectors, cleaned by `rgbgrasp_task.point_cloud.clean_point_cloud`
-like every other method's.
+like every other method's. A reconstruction that could not be made (views without texture, say)
+carries a non-empty `failure_reason`, which the agent answers with "no grasp" and that reason
+(`rgbgrasp_agent.reconstruction.nerf.NoReconstruction`).
 """
 
 from __future__ import annotations

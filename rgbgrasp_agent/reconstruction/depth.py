@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -142,17 +142,19 @@ def _views_and_depth(
 
 
 def single_view_sensor_depth(
-    workspace: object = None, **kwargs: object
+    workspace: WorkspaceLike = None, **kwargs: Any
 ) -> SensorDepthReconstructor:
     """The `rgbd-single` reconstructor (the workspace is not needed for depth maps)."""
     return SensorDepthReconstructor(mode="single", **kwargs)
 
 
-def fused_sensor_depth(workspace: object = None, **kwargs: object) -> SensorDepthReconstructor:
+def fused_sensor_depth(workspace: WorkspaceLike = None, **kwargs: Any) -> SensorDepthReconstructor:
     """The `rgbd-fused` reconstructor (the workspace is not needed for depth maps)."""
     return SensorDepthReconstructor(mode="fused", **kwargs)
 
 
-def ground_truth_depth(workspace: object = None, **kwargs: object) -> GroundTruthDepthReconstructor:
+def ground_truth_depth(
+    workspace: WorkspaceLike = None, **kwargs: Any
+) -> GroundTruthDepthReconstructor:
     """The `gt-depth` ORACLE reconstructor (the workspace is not needed for depth maps)."""
     return GroundTruthDepthReconstructor(**kwargs)

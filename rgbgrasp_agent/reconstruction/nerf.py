@@ -114,6 +114,42 @@ class NerfReconstruction:
         }
 
 
+MIN_VIEW_CONTRAST = 8.0
+"""A view whose luminance spans fewer grey levels than this (0-255, between its 1st and 99th
+percentile) is featureless: a black frame, a lens cap, a blank wall."""
+
+
+def featureless_views(rgb: np.ndarray, min_contrast: float = MIN_VIEW_CONTRAST) -> bool:
+    """Whether every view of `rgb` (V, H, W, 3) uint8 is featureless (see `MIN_VIEW_CONTRAST`):
+    then no photometric loss can place a surface."""
+    luminance = np.asarray(rgb, dtype=np.float32).mean(axis=-1).reshape(len(rgb), -1)
+    low, high = np.percentile(luminance, [1.0, 99.0], axis=1)
+    return bool(np.all(high - low < min_contrast))
+
+
+@dataclass
+class NoReconstruction:
+    """What a reconstructor returns when the observation cannot be reconstructed: no depth, no
+    points, and the reason (`failure_reason`), which the agent reports as its "no grasp"."""
+
+    cam2world_cv: np.ndarray
+    """(V, 4, 4) OpenCV camera-to-world poses of the views, metres."""
+    intrinsic_cv: np.ndarray
+    """(3, 3) intrinsics, pixels."""
+    image_size: tuple[int, int]
+    """(H, W) of the views, pixels."""
+    failure_reason: str
+    """Why there is no reconstruction (e.g. "featureless_views")."""
+
+    def point_cloud(self, workspace: WorkspaceLike) -> np.ndarray:
+        return np.zeros((0, 3))
+
+    def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
+        h, w = self.image_size
+        shape = (-(-h // stride), -(-w // stride))
+        return {i: np.zeros(shape, np.float32) for i in range(len(self.cam2world_cv))}
+
+
 class NerfReconstructor:
     """Fits a NeRF per observation (`rgbgrasp_agent.nerf.fit`).
 
@@ -149,7 +185,7 @@ class NerfReconstructor:
     def __init__(
         self,
         config: Any = "rgbgrasp",
-        workspace: Any = None,
+        workspace: WorkspaceLike | None = None,
         prior: Callable[[np.ndarray], np.ndarray] | None = None,
         steps: int | None = None,
         cloud_stride: int = 4,
@@ -193,10 +229,14 @@ class NerfReconstructor:
             raise ValueError("continue_from needs a reconstructor built with warm_start_steps")
         self._previous = reconstruction.model
 
-    def reconstruct(self, obs: Mapping[str, np.ndarray]) -> NerfReconstruction:
+    def reconstruct(self, obs: Mapping[str, np.ndarray]) -> NerfReconstruction | NoReconstruction:
         from rgbgrasp_agent.nerf import Views, fit
 
         poses, k, h, w = check_views(obs)
+        if featureless_views(np.asarray(obs["rgb"])):
+            # A NeRF fitted to views without texture explains nothing: it puts density anywhere
+            # (phantom surfaces that a detector then grasps on), so it is not trained at all.
+            return NoReconstruction(poses.copy(), k.copy(), (h, w), "featureless_views")
         warm = self.warm_start_steps is not None and self._previous is not None
         model = fit(
             Views(np.asarray(obs["rgb"]), poses, k),

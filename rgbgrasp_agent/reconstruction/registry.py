@@ -11,6 +11,7 @@ from typing import Any
 
 from rgbgrasp_agent.reconstruction.base import Reconstructor
 from rgbgrasp_task.registry import Registry
+from rgbgrasp_task.workspace import WorkspaceLike
 
 RECONSTRUCTORS: Registry = Registry(
     "reconstructor",
@@ -29,7 +30,9 @@ unregister_reconstructor = RECONSTRUCTORS.unregister
 available_reconstructors = RECONSTRUCTORS.names
 
 
-def make_reconstructor(name: str, workspace: Any = None, **kwargs: Any) -> Reconstructor:
+def make_reconstructor(
+    name: str, workspace: WorkspaceLike | None = None, **kwargs: Any
+) -> Reconstructor:
     """A new reconstructor registered as `name` (or named by a "module:attribute" entry point),
     built with `workspace` and `kwargs`.
 

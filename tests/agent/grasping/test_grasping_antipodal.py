@@ -1,14 +1,18 @@
-"""The built-in antipodal detector on synthetic tabletop clouds (world frame, table at z = 0)."""
+"""The built-in antipodal detector on synthetic tabletop clouds (world frame, table at z = 0):
+the cloud-level `detect_points`, and `detect` on a `SceneEstimate` around such a cloud."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from rgbgrasp_agent.grasping import PANDA_HAND, make_detector
-from rgbgrasp_agent.grasping.antipodal import table_layer
+from rgbgrasp_agent.grasping.antipodal import AntipodalGraspDetector, table_layer
 from rgbgrasp_agent.grasping.collision import hand_below_table, in_collision
+from rgbgrasp_agent.grasping.registry import make_detector
+from rgbgrasp_agent.grasping.scene import PointCloud, SceneEstimate
 from rgbgrasp_agent.grasping.synthetic import Primitive, sample_scene
+from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND
+from rgbgrasp_task.workspace import Workspace
 
 YAW = np.deg2rad(30.0)
 NARROW = np.array([np.cos(YAW), np.sin(YAW), 0.0])  # the box's 5 cm axis
@@ -28,7 +32,7 @@ def _offset_from_box_axis(position: np.ndarray) -> float:
 
 def test_box_is_grasped_across_its_narrow_side_with_the_right_width(detector, workspace):
     cloud = sample_scene([BOX], 20000, np.random.default_rng(0))
-    grasps = detector.detect(cloud, workspace)
+    grasps = detector.detect_points(cloud, workspace)
     assert len(grasps) >= 5
     best = grasps[0]
     assert abs(best.closing @ NARROW) > np.cos(np.deg2rad(5.0))
@@ -55,7 +59,7 @@ def test_box_with_noise_holes_and_floaters(detector, workspace, holes):
         cloud = sample_scene(
             [BOX], 20000, np.random.default_rng(seed), noise_std=0.002, holes=holes, floaters=200
         )
-        grasps = detector.detect(cloud, workspace)
+        grasps = detector.detect_points(cloud, workspace)
         assert grasps, f"seed {seed}: no grasp on a noisy box"
         best = grasps[0]
         assert abs(best.closing @ NARROW) > np.cos(np.deg2rad(10.0))
@@ -71,7 +75,9 @@ def test_box_with_noise_holes_and_floaters(detector, workspace, holes):
 
 def test_sphere_width_matches_its_diameter(detector, workspace):
     sphere = Primitive("sphere", (0.03,), tuple(CENTRE))
-    grasps = detector.detect(sample_scene([sphere], 15000, np.random.default_rng(3)), workspace)
+    grasps = detector.detect_points(
+        sample_scene([sphere], 15000, np.random.default_rng(3)), workspace
+    )
     best = grasps[0]
     clearance = 2 * detector.config.finger_clearance
     assert 0.06 + clearance - 0.002 <= best.width <= 0.06 + clearance + 0.002
@@ -91,7 +97,7 @@ def test_sphere_width_matches_its_diameter(detector, workspace):
 )
 def test_nothing_graspable_gives_no_grasp(detector, workspace, shapes, noise):
     cloud = sample_scene(shapes, 15000, np.random.default_rng(5), noise_std=noise, floaters=50)
-    assert detector.detect(cloud, workspace) == []
+    assert detector.detect_points(cloud, workspace) == []
 
 
 def _walled_box(gap: float, seed: int, wall_height: float = 0.06) -> np.ndarray:
@@ -117,7 +123,7 @@ def _narrow_grasps_on_box(grasps):
 def test_candidates_in_collision_are_rejected(detector, workspace, gap):
     """A finger (1.8 cm thick, 0.5 cm clearance) does not fit in a 1 or 2 cm gap."""
     cloud = _walled_box(gap, seed=8)
-    grasps = detector.detect(cloud, workspace)
+    grasps = detector.detect_points(cloud, workspace)
     assert _narrow_grasps_on_box(grasps) == []
     obstacles = cloud[cloud[:, 2] > 0.005]
     for g in grasps:
@@ -128,7 +134,7 @@ def test_low_obstacles_near_the_table_block_the_fingertips(detector, workspace):
     """6 mm tall slabs in the 1 cm gaps (the foot of a neighbour lying on the table): an exact
     cloud's table layer is thinner than them, so they block the fingers like walls do."""
     cloud = _walled_box(0.01, seed=8, wall_height=0.006)
-    grasps = detector.detect(cloud, workspace)
+    grasps = detector.detect_points(cloud, workspace)
     obstacles = cloud[cloud[:, 2] > 0.001]
     for g in grasps:
         assert not in_collision(obstacles, g, table_z=0.0, sweep=0.10, margin=-0.001)
@@ -153,7 +159,7 @@ def test_the_same_box_is_grasped_when_the_fingers_fit(detector, workspace):
     """Control for the test above: with 3.5 cm gaps (finger, clearance and the maps' cells fit)
     the narrow-side grasp returns, collision-free."""
     cloud = _walled_box(0.035, seed=8)
-    narrow = _narrow_grasps_on_box(detector.detect(cloud, workspace))
+    narrow = _narrow_grasps_on_box(detector.detect_points(cloud, workspace))
     assert narrow
     obstacles = cloud[cloud[:, 2] > 0.005]
     assert any(abs(g.closing @ NARROW) > 0.99 for g in narrow)
@@ -166,7 +172,9 @@ def test_the_same_box_is_grasped_when_the_fingers_fit(detector, workspace):
 def test_hand_below_the_table_is_rejected(detector, workspace):
     """A 2 cm tall puck: every grasp keeps the fingertips above the table."""
     puck = Primitive("cylinder", (0.025, 0.02), tuple(CENTRE))
-    grasps = detector.detect(sample_scene([puck], 15000, np.random.default_rng(9)), workspace)
+    grasps = detector.detect_points(
+        sample_scene([puck], 15000, np.random.default_rng(9)), workspace
+    )
     assert grasps
     for g in grasps:
         assert not hand_below_table(g, 0.0, clearance=0.002)
@@ -181,27 +189,27 @@ def test_ranking_is_stable_under_a_seed(workspace):
     ]
     cloud = sample_scene(shapes, 30000, np.random.default_rng(11))
     detector = make_detector("antipodal")
-    first = detector.detect(cloud, workspace, seed=3)
-    again = make_detector("antipodal").detect(cloud.copy(), workspace, seed=3)
+    first = detector.detect_points(cloud, workspace, seed=3)
+    again = make_detector("antipodal").detect_points(cloud.copy(), workspace, seed=3)
     assert len(first) > 10
     assert first == again  # same poses, widths and scores, in the same order
     # Another seed samples other contacts, but the best grasps are equally good.
-    other = detector.detect(cloud, workspace, seed=4)
+    other = detector.detect_points(cloud, workspace, seed=4)
     assert abs(other[0].score - first[0].score) < 0.05
     # The default seed is fixed: repeated calls agree.
-    assert detector.detect(cloud, workspace) == detector.detect(cloud, workspace)
+    assert detector.detect_points(cloud, workspace) == detector.detect_points(cloud, workspace)
 
 
 def test_workspace_object_and_bounds_pair_agree(detector, workspace):
     cloud = sample_scene([BOX], 10000, np.random.default_rng(12))
-    by_object = detector.detect(cloud, workspace)
-    by_pair = detector.detect(cloud, (workspace.lower, workspace.upper))
+    by_object = detector.detect_points(cloud, workspace)
+    by_pair = detector.detect_points(cloud, (workspace.lower, workspace.upper))
     assert by_object == by_pair
 
 
 def test_points_outside_the_workspace_are_never_grasped(detector, workspace):
     outside = Primitive("box", (0.04, 0.04, 0.05), (0.80, 0.0), 0.0)  # 20 cm beyond it
-    grasps = detector.detect(
+    grasps = detector.detect_points(
         sample_scene([outside, BOX], 20000, np.random.default_rng(13)), workspace
     )
     assert grasps
@@ -221,22 +229,22 @@ def test_points_outside_the_workspace_are_never_grasped(detector, workspace):
 )
 def test_bad_input_raises_a_clear_error(detector, workspace, points, message):
     with pytest.raises(ValueError, match=message):
-        detector.detect(points, workspace)
+        detector.detect_points(points, workspace)
 
 
 def test_bad_workspace_and_normals_raise(detector, workspace):
     cloud = sample_scene([BOX], 2000, np.random.default_rng(14))
     with pytest.raises(TypeError, match="workspace"):
-        detector.detect(cloud, 0.3)
+        detector.detect_points(cloud, 0.3)
     with pytest.raises(ValueError, match="normals"):
-        detector.detect(cloud, workspace, normals=np.zeros((3, 3)))
+        detector.detect_points(cloud, workspace, normals=np.zeros((3, 3)))
 
 
 def test_given_normals_are_used(detector, workspace):
     """Normals that contradict the geometry (all vertical) make the side contacts fail."""
     cloud = sample_scene([BOX], 15000, np.random.default_rng(15))
     normals = np.tile([0.0, 0.0, 1.0], (len(cloud), 1))
-    assert detector.detect(cloud, workspace, normals=normals) == []
+    assert detector.detect_points(cloud, workspace, normals=normals) == []
 
 
 def test_a_face_the_cameras_missed_still_gives_the_grasp(detector, workspace):
@@ -245,14 +253,14 @@ def test_a_face_the_cameras_missed_still_gives_the_grasp(detector, workspace):
     cloud = sample_scene([BOX], 20000, np.random.default_rng(16))
     across = (cloud[:, :2] - CENTRE) @ NARROW[:2]
     cloud = cloud[~((across > 0.0245) & (cloud[:, 2] > 0.001))]
-    best = detector.detect(cloud, workspace)[0]
+    best = detector.detect_points(cloud, workspace)[0]
     assert abs(best.closing @ NARROW) > np.cos(np.deg2rad(5.0))
     assert best.width >= 0.05 + 2 * detector.config.finger_clearance - 0.001
 
 
 def test_finger_order_keeps_the_wrist_near_its_rest(detector, workspace):
     cloud = sample_scene([BOX], 15000, np.random.default_rng(17))
-    grasps = detector.detect(cloud, workspace)
+    grasps = detector.detect_points(cloud, workspace)
     hint = np.asarray(detector.config.hand_x_hint)
     assert all(g.rotation[:, 0] @ hint >= -1e-9 for g in grasps)
     counts = detector.last_counts
@@ -284,14 +292,66 @@ def test_fingers_never_enter_space_the_cloud_never_saw(workspace):
         # show nothing. (Tilted, a finger's column meets the far wall's inside, which is seen.)
         return [g for g in grasps if g.width < 0.03 and g.approach[2] < -0.98]
 
-    blind = make_detector("antipodal", unseen_blocks_fingers=False).detect(cloud, workspace)
+    blind = make_detector("antipodal", unseen_blocks_fingers=False).detect_points(cloud, workspace)
     assert wall_pinches(blind)  # control: with unseen space taken as free, they are proposed
-    careful = make_detector("antipodal").detect(cloud, workspace)
+    careful = make_detector("antipodal").detect_points(cloud, workspace)
     assert wall_pinches(careful) == []
 
 
 def test_a_cloud_cropped_above_the_table_is_still_grasped(detector, workspace):
     """With no table points nothing can be called unseen; the box is grasped as before."""
     cloud = sample_scene([BOX], 20000, np.random.default_rng(19))
-    best = detector.detect(cloud[cloud[:, 2] > 0.01], workspace)[0]
+    best = detector.detect_points(cloud[cloud[:, 2] > 0.01], workspace)[0]
     assert abs(best.closing @ NARROW) > np.cos(np.deg2rad(5.0))
+
+
+def _scene(
+    points: np.ndarray,
+    workspace: Workspace,
+    hand=PANDA_HAND,
+    normals: np.ndarray | None = None,
+) -> SceneEstimate:
+    """A scene estimate whose cloud is `points` (no views: the detector reads only the cloud)."""
+    return SceneEstimate(
+        cam2world_cv=np.eye(4)[None],
+        intrinsic_cv=np.eye(3),
+        image_size=(1, 1),
+        depth_maps=lambda stride: {},
+        cloud=lambda: PointCloud(points, normals),
+        workspace=workspace,
+        hand=hand,
+    )
+
+
+@pytest.mark.parametrize("with_normals", [False, True])
+def test_detect_on_a_scene_is_detect_points_on_its_cloud(detector, workspace, with_normals):
+    cloud = sample_scene([BOX], 15000, np.random.default_rng(20))
+    normals = np.tile([0.0, 0.0, 1.0], (len(cloud), 1)) if with_normals else None
+    on_points = detector.detect_points(cloud, workspace, normals=normals, seed=5)
+    counts = dict(detector.last_counts)
+    on_scene = detector.detect(_scene(cloud, workspace, normals=normals), seed=5)
+    assert on_scene == on_points
+    assert detector.last_counts == counts
+    assert (on_scene == []) == with_normals  # the given (wrong) normals reach the detector
+
+
+def test_detect_plans_for_the_scenes_hand_unless_the_constructor_pins_one(workspace):
+    cloud = sample_scene([BOX], 15000, np.random.default_rng(21))
+    free = make_detector("antipodal")
+    assert free.config.hand is None
+    for_panda = free.detect(_scene(cloud, workspace, PANDA_HAND))
+    for_sim = free.detect(_scene(cloud, workspace, SIMULATED_PANDA_HAND))
+    assert for_panda and for_sim
+    assert for_sim != for_panda  # the longer, broader fingers change the grasps
+    assert for_panda == free.detect_points(cloud, workspace)  # PANDA_HAND when none is given
+    assert for_sim == free.detect_points(cloud, workspace, hand=SIMULATED_PANDA_HAND)
+    pinned = make_detector("antipodal", hand=SIMULATED_PANDA_HAND)
+    assert pinned.detect(_scene(cloud, workspace, PANDA_HAND)) == for_sim
+    assert pinned.detect_points(cloud, workspace, hand=PANDA_HAND) == for_sim
+
+
+def test_an_empty_scene_cloud_gives_no_grasp(workspace):
+    detector = AntipodalGraspDetector()
+    assert detector.detect(_scene(np.zeros((0, 3)), workspace)) == []
+    with pytest.raises(ValueError, match="empty"):
+        detector.detect_points(np.zeros((0, 3)), workspace)

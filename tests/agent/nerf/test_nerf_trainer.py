@@ -254,6 +254,7 @@ def test_point_cloud_is_cropped_to_the_workspace(plane_scene_views, workspace):
         cloud_stride=2,
         min_accumulation=0.05,
         config=PointCloudConfig(crop_margin_m=0.0),
+        depth_estimate="expected",
     ).point_cloud(workspace)
     assert pts.ndim == 2 and pts.shape[1] == 3 and len(pts) > 20
     assert np.all(pts >= workspace.lower - 1e-6) and np.all(pts <= workspace.upper + 1e-6)

@@ -70,3 +70,22 @@ def test_cloud_and_depth_maps_use_the_chosen_depth_estimate(obs):
     assert median.shape == expected.shape and not np.array_equal(median, expected)
     with pytest.raises(ValueError, match="depth_estimate"):
         NerfReconstructor(_tiny_config(), WORKSPACE, depth_estimate="mode")
+
+
+def test_featureless_views_give_no_grasp_with_a_reason_and_no_training():
+    from rgbgrasp_agent.policy import make_agent
+    from rgbgrasp_agent.reconstruction.nerf import NoReconstruction, featureless_views
+
+    poses = np.stack([np.eye(4)] * 3)
+    poses[:, :3, :3] = np.diag([1.0, -1.0, -1.0])
+    poses[:, :3, 3] = [0.45, 0.0, 0.5]
+    k = np.array([[40.0, 0.0, 15.5], [0.0, 40.0, 11.5], [0.0, 0.0, 1.0]])
+    black = {"rgb": np.zeros((3, 24, 32, 3), np.uint8), "cam2world_cv": poses, "intrinsic_cv": k}
+    agent = make_agent("rgbgrasp-no-rank", WORKSPACE)
+    plan = agent.decide(black)
+    assert plan.action["no_grasp"] == 1 and plan.no_grasp_reason == "featureless_views"
+    assert isinstance(plan.reconstruction, NoReconstruction)
+    assert plan.timing["reconstruct_s"] < 1.0  # refused up front, not trained
+    assert all(not d.any() for d in plan.depth_maps(2).values())
+    textured = np.random.default_rng(0).integers(0, 255, (3, 24, 32, 3), dtype=np.uint8)
+    assert not featureless_views(textured)

@@ -1,0 +1,112 @@
+"""Settings of the antipodal detector: one frozen dataclass, a docstring under every field."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rgbgrasp_task.hand import HandGeometry
+
+
+@dataclass(frozen=True)
+class AntipodalDetectorConfig:
+    """Settings of `AntipodalGraspDetector`. Lengths in metres, angles in degrees."""
+
+    hand: HandGeometry | None = None
+    """The hand whose grasps are detected and checked for collision. None: the scene's hand
+    (`SceneEstimate.hand`) in `detect`, the `hand` argument of `detect_points` there, and
+    `PANDA_HAND` when neither gives one. A hand set here wins over both."""
+    top_k: int = 32
+    """How many grasps to return at most, after suppression."""
+    seed: int = 0
+    """Seed of the contact and direction sampling when a call gets none."""
+    voxel_size: float = 0.003
+    """Voxel edge for thinning the cloud; bounds the cost on dense clouds."""
+    crop_margin: float = 0.05
+    """Points this far outside the workspace still count as obstacles (never as contacts): a
+    pile spills over the workspace's edges, and a finger that lands on the spilled part of an
+    object fails the grasp as surely as one inside."""
+    table_margin: float = 0.008
+    """At most this thick a layer above the table top counts as table (a noisy cloud's table
+    points scatter this far); see `table_margin_min`."""
+    table_margin_min: float = 0.002
+    """At least this thick a layer counts as table. Between the two, the layer is the table
+    points' own spread (4 robust standard deviations above this minimum): an object's lowest
+    part inside the layer is invisible to the collision checks, so the layer is kept as thin as
+    the cloud allows and the hand never goes into it."""
+    table_clearance: float = 0.003
+    """Lowest allowed height of any hand corner above the table top (and never lower than the
+    table layer)."""
+    outlier_radius: float = 0.01
+    """Radius of the floater test."""
+    outlier_min_neighbors: int = 4
+    """Points with fewer neighbours within `outlier_radius` are dropped as floaters."""
+    normal_neighbors: int = 30
+    """Neighbours in the PCA normal estimate; many, so that millimetre noise barely tilts them."""
+    num_contacts: int = 256
+    """Contact points sampled on the cloud."""
+    cone_tilts: tuple[float, ...] = (0.0, 25.0, 50.0)
+    """Tilts from straight down of the approach-direction rings; the last is the cone's edge."""
+    cone_azimuths: int = 8
+    """Directions per tilted ring."""
+    closing_angles: int = 3
+    """Evenly turned closing directions per approach, besides the antipodal one."""
+    depths: tuple[float, ...] | None = None
+    """TCP offsets (metres) behind the sampled contact along the approach; negative puts the
+    TCP in front of it. None: five from the fingertips just past the contact to the casing
+    just short of it (`candidate_depths`). One more per candidate puts the fingertips just
+    above the table."""
+    pixel_size: float = 0.0025
+    """Cell of the front-depth maps and of the closing-axis profile."""
+    palm_pool: int = 3
+    """The casing check reads maps min-pooled by this factor (coarser but conservative)."""
+    finger_clearance: float = 0.0075
+    """Free gap left between the object and each open finger; part of the width. Generous, as
+    the cloud's surface may lie inside the true one (noise, a simulator's convex hulls)."""
+    min_finger_clearance: float = 0.004
+    """The clearance shrinks to this for objects nearly as wide as the hand's opening."""
+    gap_tolerance: float = 0.005
+    """Holes up to this long along the closing axis are bridged (noise, missing points)."""
+    palm_margin: float = 0.004
+    """Material this close in front of the casing face counts as a collision."""
+    min_chord: float = 0.004
+    """Thinnest object extent between the fingers worth grasping."""
+    min_depth: float = 0.01
+    """Least reach of the fingertips past the first material between them: a pinch of a rim's
+    top few millimetres slips."""
+    friction_cone: float = 35.0
+    """Largest angle between a contact normal and the closing axis (friction coefficient 0.7)."""
+    min_antipodal: float = 0.3
+    """Smallest antipodal quality (mean over both contacts, in [0, 1]) of a returned grasp."""
+    contact_radius: float = 0.006
+    """Radius around a finger contact whose normals judge antipodality."""
+    unseen_blocks_fingers: bool = True
+    """Finger columns with no point at all (not even the table) count as blocked."""
+    seen_cell: float = 0.01
+    """Cell of the seen-columns grid: holes in the cloud smaller than this are not unseen."""
+    observed_margin: float = 0.045
+    """The cloud is taken to cover the workspace grown by this; only columns through that box
+    can be unseen (beyond it the cloud was cropped, and nothing is known either way)."""
+    min_table_points: int = 200
+    """Below this many table points the cloud is taken to be cropped above the table, and
+    `unseen_blocks_fingers` is not applied."""
+    edge_window: int = 8
+    """Cells inwards from each end of the run searched for the outline across the pad."""
+    unknown_contact_quality: float = 0.25
+    """Antipodal quality of a contact with no points within `contact_radius` (a hole, an unseen
+    face), averaged with what the silhouette says there."""
+    nms_distance: float = 0.02
+    """TCPs closer than this may be duplicates."""
+    nms_angle: float = 30.0
+    """Axes closer than this may be duplicates."""
+    weight_antipodal: float = 0.4
+    """Score weight of antipodality."""
+    weight_support: float = 0.35
+    """Score weight of support."""
+    weight_approach: float = 0.25
+    """Score weight of approach verticality."""
+    hand_x_hint: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    """World direction the TCP x axis should lean towards, of the two equivalent finger orders:
+    the hand's x at rest. For a Panda at the world origin reaching along +x (this project's
+    layout), +x keeps the last wrist joint near the middle of its range."""
+    batch_size: int = 4096
+    """Candidates evaluated per vectorised batch (bounds memory)."""
