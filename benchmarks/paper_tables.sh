@@ -32,7 +32,9 @@ run approach_nerf --methods rgbgrasp rgbgrasp-no-rank instant-ngp \
 run view_ranges --methods rgbgrasp instant-ngp --scenes pile packed --materials mixed \
   --trajectories circular-90 circular-180 circular-360 --rounds 10
 
-python -m benchmarks.clutter_removal_report "$RUNS"/*/ --out benchmarks/results --name clutter_removal
+# --publish: the report writes into benchmarks/results/ only when asked (recorded there as
+# --out benchmarks/results --name clutter_removal, so an unchanged rebuild changes no byte).
+python -m benchmarks.clutter_removal_report "$RUNS"/*/ --publish
 # Why the approach rows' grasps failed: their logged grasps replayed against the true surfaces.
 python -m benchmarks.clutter_removal_failures "$RUNS"/approach_nerf "$RUNS"/approach_rgbd \
   --out benchmarks/results/failure_diagnoses --workers "$WORKERS"

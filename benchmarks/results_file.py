@@ -8,27 +8,16 @@ from __future__ import annotations
 
 import datetime
 import json
-import os
-import platform
 import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from rgbgrasp_env.protocol.records import machine_description
+
+__all__ = ["RESULTS_DIR", "invoked_command", "machine_description", "write_results"]
+
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
-
-
-def machine_description() -> str:
-    """CPU model and core count of this machine, e.g. 'Intel Xeon ..., 2 cores'."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores, {platform.system()}"
 
 
 def invoked_command() -> str:
@@ -50,17 +39,19 @@ def write_results(
     out_dir: Path = RESULTS_DIR,
     notes: str = "",
     machine: str | None = None,
+    command: str | None = None,
 ) -> Path:
     """Write `<name>.json` and `<name>.md` under `out_dir`; returns the JSON path.
 
     `machine` names where the figures were measured when that is not this machine (rows gathered
-    from logs that several machines wrote); by default, `machine_description()`.
+    from logs that several machines wrote); by default, `machine_description()`. `command` is
+    the command that reproduces the figures; by default, this process's (`invoked_command`).
 
     When the JSON already there holds the same command, machine and rows, its date is kept:
     rewriting a finished run's summary does not move the date the figures were measured on."""
     out_dir.mkdir(parents=True, exist_ok=True)
     result = {
-        "command": invoked_command(),
+        "command": command or invoked_command(),
         "machine": machine or machine_description(),
         "date": datetime.date.today().isoformat(),
         "rows": json.loads(json.dumps(list(rows))),  # as they read back: tuples become lists

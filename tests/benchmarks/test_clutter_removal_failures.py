@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.clutter_removal import BenchmarkConfig, run_benchmark
+from benchmarks.clutter_removal import benchmark_config
 from benchmarks.clutter_removal_failures import (
     KINDS,
     PENETRATION_M,
@@ -19,8 +19,9 @@ from benchmarks.clutter_removal_failures import (
     main,
     summarize_diagnoses,
 )
-from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND as HAND
-from rgbgrasp_agent.grasping.grasp import Grasp
+from rgbgrasp_env.protocol import run_benchmark
+from rgbgrasp_task.grasp import Grasp
+from rgbgrasp_task.hand import SIMULATED_PANDA_HAND as HAND
 
 WIDTH = 0.06
 SWEEP = 0.15
@@ -70,8 +71,8 @@ def test_true_surface_in_a_finger_on_its_way_in_is_a_hit_and_a_graze_is_not():
     assert diagnose_grasp([target, hit], _grasp(), HAND, sweep=0.0).hand_hits == ()
 
 
-TINY = BenchmarkConfig(
-    methods=("gt-depth", "rgbd-single"),
+TINY = benchmark_config(
+    ("gt-depth", "rgbd-single"),
     scenes=("pile",),
     materials=("mixed",),
     rounds=2,

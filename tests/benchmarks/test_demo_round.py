@@ -1,5 +1,6 @@
-"""Replaying a benchmark round from its log: the same seeded scene and the logged grasps give
-the logged outcomes, a changed grasp is flagged, and the images are written."""
+"""Showing a round: a logged round replayed through the protocol's loop gives the logged
+outcomes and is drawn, a changed grasp is flagged, a round the run lacks is a clear error, and a
+live round is drawn the same way."""
 
 from __future__ import annotations
 
@@ -9,12 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.clutter_removal import BenchmarkConfig, run_benchmark
-from benchmarks.demo_round import hand_outline, load_round, main, replay_round
-from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND
+from benchmarks.clutter_removal import benchmark_config
+from benchmarks.demo_round import DrawSteps, hand_outline, main
+from rgbgrasp_env.protocol import (
+    MissingRoundError,
+    load_config,
+    load_round,
+    make_env,
+    replay_round,
+    run_benchmark,
+)
+from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
 
-TINY = BenchmarkConfig(
-    methods=("gt-depth",),
+TINY = benchmark_config(
+    ("gt-depth",),
     scenes=("pile",),
     materials=("mixed",),
     rounds=1,
@@ -24,7 +33,7 @@ TINY = BenchmarkConfig(
     image_size=(48, 64),
     robot="flying",
 )
-CELL = ("gt-depth", "pile", "mixed", "approach")
+KEY = ("gt-depth", "pile", "mixed", "approach", 0)
 
 
 @pytest.fixture(scope="module")
@@ -35,12 +44,16 @@ def run_dir(tmp_path_factory) -> Path:
 
 
 def test_a_logged_round_replays_as_logged_and_is_drawn(run_dir: Path, tmp_path: Path):
-    config, lines = load_round(run_dir, *CELL, 0)
+    config = load_config(run_dir)
     assert config == TINY
+    round_line, lines = load_round(run_dir, KEY)
     assert any(line["grasp_pose"] is not None for line in lines)
-    steps = replay_round(config, lines, tmp_path)
-    assert [s["matches"] for s in steps] == [True] * len(lines)
-    assert json.loads((tmp_path / "replay.json").read_text()) == steps
+    env = make_env(config, *KEY[1:4], render_mode="rgb_array")
+    try:
+        replay = replay_round(env, lines, round_line=round_line, observer=DrawSteps(env, tmp_path))
+    finally:
+        env.close()
+    assert replay.matches and [s["matches"] for s in replay.steps] == [True] * len(lines)
     for line in lines:
         k = line["attempt"]
         assert (tmp_path / f"attempt_{k}_views.png").is_file()
@@ -49,7 +62,7 @@ def test_a_logged_round_replays_as_logged_and_is_drawn(run_dir: Path, tmp_path: 
 
 
 def test_a_grasp_moved_off_the_objects_is_flagged(run_dir: Path):
-    config, lines = load_round(run_dir, *CELL, 0)
+    _, lines = load_round(run_dir, KEY)
     k = next(
         i
         for i, line in enumerate(lines)
@@ -59,32 +72,50 @@ def test_a_grasp_moved_off_the_objects_is_flagged(run_dir: Path):
     pose = list(moved[k]["grasp_pose"])
     pose[2] += 0.25  # closes in the air above the clutter
     moved[k]["grasp_pose"] = pose
-    steps = replay_round(config, moved)
+    env = make_env(TINY, *KEY[1:4])
+    try:
+        steps = replay_round(env, moved).steps
+    finally:
+        env.close()
     assert all(s["matches"] for s in steps[:k])
     assert not steps[k]["matches"]
     assert steps[k]["replayed"]["failure_reason"] == "nothing_grasped"
 
 
-def test_a_round_missing_from_the_run_is_a_clear_error(run_dir: Path):
-    with pytest.raises(ValueError, match="no attempts of round 5"):
-        load_round(run_dir, *CELL, 5)
+def test_a_round_missing_from_the_run_is_a_clear_error(run_dir: Path, capsys):
+    with pytest.raises(
+        MissingRoundError, match="no committed round 5 .* rounds of that cell are 0"
+    ):
+        load_round(run_dir, (*KEY[:4], 5))
+    argv = ["--replay", str(run_dir), "--method", "rgbgrasp", "--round", "3"]
+    with pytest.raises(SystemExit, match="its cells are gt-depth / pile / mixed / approach"):
+        main(argv)
+    with pytest.raises(SystemExit, match="no config.json"):
+        main(["--replay", str(run_dir / "nowhere")])
 
 
 def test_the_command_line_replays_into_the_out_folder(run_dir: Path, tmp_path: Path, capsys):
-    main(
-        [
-            "--replay",
-            str(run_dir),
-            "--method",
-            "gt-depth",
-            "--materials",
-            "mixed",
-            "--out",
-            str(tmp_path),
-        ]
+    main(["--replay", str(run_dir), "--method", "gt-depth", "--materials", "mixed"] + [
+        "--out", str(tmp_path)
+    ])  # fmt: skip
+    out = capsys.readouterr().out
+    assert "steps replayed as logged" in out and "REPLAY DIFFERS" not in out
+    steps = json.loads((tmp_path / "replay.json").read_text())
+    assert all(s["matches"] for s in steps)
+
+
+def test_a_live_round_is_drawn_by_the_same_loop(tmp_path: Path, capsys, monkeypatch):
+    import benchmarks.demo_round as demo
+
+    small = {"num_objects": 2, "num_views": 3, "image_size": (48, 64), "robot": "flying"}
+    monkeypatch.setattr(
+        demo, "benchmark_config", lambda methods, **kw: benchmark_config(methods, **kw, **small)
     )
-    assert "steps replayed as logged" in capsys.readouterr().out
-    assert (tmp_path / "replay.json").is_file()
+    main(["--method", "rgbd-fused", "--seed", "1", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "attempt 0:" in out
+    assert (tmp_path / "attempt_0_views.png").is_file()
+    assert (tmp_path / "attempt_0_after.png").is_file()
 
 
 def test_the_hand_outline_spans_the_opening_at_the_fingertips():

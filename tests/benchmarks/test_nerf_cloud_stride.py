@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.clutter_removal import BenchmarkConfig, run_benchmark
-from benchmarks.nerf_cloud_stride import main, parse_cell, summarize
+from benchmarks.clutter_removal import benchmark_config, run_benchmark
+from benchmarks.studies.nerf_cloud_stride import main, parse_cell, summarize
 
 
 def _variant(outcome: str, kind: str | None, points: int) -> dict:
@@ -79,8 +79,8 @@ def test_a_malformed_cell_is_named():
         parse_cell("tower:mixed")
 
 
-TINY = BenchmarkConfig(
-    methods=("rgbgrasp-no-rank",),
+TINY = benchmark_config(
+    ("rgbgrasp-no-rank",),
     scenes=("pile",),
     materials=("mixed",),
     rounds=1,

@@ -8,14 +8,15 @@ depth-map methods reach), and their excess failures over the ground-truth depth 
 grasps whose hand meets true geometry the cloud did not show (`clutter_removal_failures.md`).
 This script asks whether a denser cloud removes them, everything else held fixed. For the first
 `--rounds` committed rounds of each cell of a benchmark run directory, and every attempt of
-those rounds, it replays the logged steps before the attempt (`demo_round.replay_to`), fits the
+those rounds, it replays the logged steps before the attempt (`rgbgrasp_env.protocol.replay_to`,
+the protocol's round loop with the logged actions), fits the
 method's NeRF on the observation there, builds the cloud at each `--strides` value from that
 same NeRF, lets the benchmark's detector and selection pick a grasp on each, and executes each
 grasp from the same state (replayed again for each). The `gt-depth` oracle's grasp on the same
 observation is executed too, as the ceiling. Each grasp is also set against the objects' true
-surfaces (`benchmarks.clutter_removal_failures.diagnose_grasp`).
+surfaces (`rgbgrasp_env.protocol.diagnosis.diagnose_grasp`).
 
-    python -m benchmarks.nerf_cloud_stride benchmarks/results/runs/approach_nerf \\
+    python -m benchmarks.studies.nerf_cloud_stride benchmarks/results/runs/approach_nerf \\
         --cells pile:diffuse packed:mixed --rounds 4
 
 One line per observation goes to `<--out>/observations.jsonl` as it finishes; a rerun skips the
@@ -38,14 +39,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from benchmarks.clutter_removal import BenchmarkConfig, load_config, make_env, rewrite_jsonl
-from benchmarks.clutter_removal_failures import KINDS, diagnose_grasp, true_surfaces
-from benchmarks.clutter_removal_report import load_runs, ratio_ci95, read_jsonl, round_key
-from benchmarks.demo_round import replay_to
 from benchmarks.results_file import RESULTS_DIR, write_results
-from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
-from rgbgrasp_agent.policy import METHODS, GraspingAgent, Method, Plan, make_agent
+from rgbgrasp_agent.policy import METHODS, GraspingAgent, Plan, make_agent
+from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig
+from rgbgrasp_env.protocol.config import ProtocolConfig, load_config
+from rgbgrasp_env.protocol.diagnosis import KINDS, diagnose_grasp, true_surfaces
+from rgbgrasp_env.protocol.records import load_runs, read_jsonl, rewrite_jsonl, round_key
+from rgbgrasp_env.protocol.replay import replay_to
+from rgbgrasp_env.protocol.runner import make_env
+from rgbgrasp_env.protocol.statistics import ratio_ci95
 
 ORACLE = "gt-depth"
 """The variant that executes the ground-truth depth oracle's grasp (the ceiling)."""
@@ -73,8 +76,7 @@ def parse_cell(text: str) -> tuple[str, str]:
     return scene, materials
 
 
-def _variant_record(plan: Plan, surfaces, outcome: dict) -> dict:
-    hand = SIMULATED_PANDA_HAND
+def _variant_record(plan: Plan, surfaces, outcome: dict, hand) -> dict:
     record: dict[str, Any] = {
         "num_points": plan.num_points,
         "cloud_s": round(plan.timing["cloud_s"], 3),
@@ -92,13 +94,12 @@ def _variant_record(plan: Plan, surfaces, outcome: dict) -> dict:
 
 
 def run_observation(
-    config: BenchmarkConfig, lines: list[dict], attempt: int, strides: Sequence[int]
+    config: ProtocolConfig, lines: list[dict], attempt: int, strides: Sequence[int]
 ) -> dict | None:
     """Plan and execute every variant on the state before logged `attempt` of a round (its
     attempt lines, in order); its log line, or None if the replay left the logged scene."""
     first = lines[0]
     method, scene, materials = first["method"], first["scene"], first["materials"]
-    detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND)  # the benchmark's
     env = make_env(config, scene, materials, first["trajectory"])
     try:
         state = replay_to(env, lines, attempt)
@@ -107,9 +108,11 @@ def run_observation(
         obs, info = state
         workspace = env.unwrapped.workspace
         surfaces = true_surfaces(env.unwrapped.world)
-        options = {} if config.nerf_steps is None else {"steps": config.nerf_steps}
         torch.manual_seed(first["seed"])
-        agent = make_agent(method, workspace, detector=detector, reconstructor_options=options)
+        agent = config.policy(method).build(workspace)  # as the run built it, options and all
+        if not isinstance(getattr(agent, "reconstructor", None), NerfReconstructor):
+            raise ValueError(f"{method!r} of the run is not a NeRF method of the built-in agent")
+        detector, hand = agent.detector, agent.hand
         start = time.perf_counter()
         fitted = agent.reconstructor.reconstruct(obs)
         fit_s = time.perf_counter() - start
@@ -118,10 +121,12 @@ def run_observation(
                 FittedReconstructor(dataclasses.replace(fitted, cloud_stride=s)),
                 detector,
                 workspace,
-            ).plan(obs)
+                hand=hand,
+            ).decide(obs)
             for s in strides
         }
-        plans[ORACLE] = make_agent(ORACLE, workspace, detector=detector).plan(obs, info)
+        oracle = make_agent(ORACLE, workspace, hand=hand, detector=detector)
+        plans[ORACLE] = oracle.decide(obs, info)
         variants = {}
         for name, plan in plans.items():
             if replay_to(env, lines, attempt) is None:  # deterministic: it replayed once
@@ -135,7 +140,7 @@ def run_observation(
                 "failure_reason": plan.no_grasp_reason or step.get("failure_reason", ""),
                 "grasped_object": step.get("grasped_object"),
             }
-            variants[name] = _variant_record(plan, surfaces, outcome)
+            variants[name] = _variant_record(plan, surfaces, outcome, hand)
     finally:
         env.close()
     logged = lines[attempt]
@@ -209,10 +214,10 @@ NOTES = (
     "grasps that succeeded, over the observations; `logged_success_rate`: how the benchmark's "
     "own decisions there ended (its NeRF fitted in the run); `no_grasp`: observations where no "
     "grasp was selected; `failed_<kind>`: failed grasps of each kind "
-    "(`benchmarks/clutter_removal_failures.py`); `num_points`, `cloud_s`, `detect_s`: cloud "
+    "(`rgbgrasp_env/protocol/diagnosis.py`); `num_points`, `cloud_s`, `detect_s`: cloud "
     "size and seconds to build it and to detect on it; `success_vs_<first>`: mean paired "
     "difference in success against the first variant on the same observations, with a 95 % "
-    "half-width (Student's t, rounds as units). See `benchmarks/nerf_cloud_stride.py`."
+    "half-width (Student's t, rounds as units). See `benchmarks/studies/nerf_cloud_stride.py`."
 )
 
 
@@ -230,8 +235,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--results", type=Path, default=RESULTS_DIR)
     parser.add_argument("--name", default="nerf_cloud_stride")
     args = parser.parse_args(argv)
-    if METHODS.get(args.method, Method("")).reconstructor != "nerf":
-        nerf = sorted(m for m, spec in METHODS.items() if spec.reconstructor == "nerf")
+    if args.method not in METHODS or METHODS.get(args.method).reconstructor != "nerf":
+        nerf = [m for m in METHODS.names() if METHODS.get(m).reconstructor == "nerf"]
         parser.error(f"--method must be a NeRF method ({', '.join(nerf)}), got {args.method!r}")
     if any(s < 1 for s in args.strides):
         parser.error(f"strides must be >= 1, got {args.strides}")

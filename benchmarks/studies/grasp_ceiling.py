@@ -9,8 +9,8 @@ Panda's). The best grasp is executed; no grasp ends the round. Perception is per
 here, so every failure is the detector's (or the robot's): the number every perception method
 is measured against.
 
-    python -m benchmarks.grasp_ceiling                     # writes results/grasp_ceiling.{json,md}
-    python -m benchmarks.grasp_ceiling --rows isolated:diffuse:2 pile:mixed:1
+    python -m benchmarks.studies.grasp_ceiling   # writes results/grasp_ceiling.{json,md}
+    python -m benchmarks.studies.grasp_ceiling --rows isolated:diffuse:2 pile:mixed:1
 
 Success rate = successful grasps / attempts; declutter rate = objects removed / objects placed,
 both pooled over the rounds of a row (VGN's clutter-removal protocol).
@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -29,8 +28,9 @@ import numpy as np
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import RESULTS_DIR, write_results
-from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
-from rgbgrasp_agent.reconstruction import GroundTruthDepthReconstructor
+from rgbgrasp_agent.policy import GraspingAgent, make_agent
+from rgbgrasp_env.protocol.round_loop import play_round
+from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
 from rgbgrasp_task.workspace import Workspace
 
 DEFAULT_ROWS = [
@@ -42,46 +42,23 @@ DEFAULT_ROWS = [
 ]
 
 
-def run_round(
-    env, reconstructor: GroundTruthDepthReconstructor, detector, workspace: Workspace, seed: int
-) -> dict:
-    obs, info = env.reset(seed=seed)
-    attempts = successes = 0
+def run_round(env, oracle: GraspingAgent, seed: int) -> dict:
+    """One clutter-removal round of the oracle (the protocol's round loop); its summary line."""
+    result = play_round(env, oracle, seed)
     reasons: collections.Counter = collections.Counter()
-    detect_s: list[float] = []
-    start = info["objects_at_start"]
-    while True:
-        cloud = reconstructor.reconstruct({**obs, "gt_depth": info["gt_depth"]}).point_cloud(
-            workspace
-        )
-        t0 = time.perf_counter()
-        grasps = detector.detect(cloud, workspace) if len(cloud) else []
-        detect_s.append(time.perf_counter() - t0)
-        if grasps:
-            g = grasps[0]
-            action = {"grasp_pose": g.pose7(), "width": np.array([g.width]), "no_grasp": 0}
-        else:
-            action = {"grasp_pose": np.zeros(7), "width": np.zeros(1), "no_grasp": 1}
+    for step in result.steps:
+        if step.no_grasp:
             reasons["no_grasp"] += 1
-        obs, reward, terminated, truncated, step_info = env.step(action)
-        if not grasps:
-            break
-        attempts += 1
-        successes += int(reward > 0)
-        if reward <= 0:
-            reasons[step_info.get("failure_reason") or "failure"] += 1
-        info = step_info
-        if terminated or truncated:
-            break
-    removed = step_info.get("objects_removed", successes)
+        elif step.reward <= 0:
+            reasons[step.info.get("failure_reason") or "failure"] += 1
     return {
         "seed": seed,
-        "objects": int(start),
-        "removed": int(removed),
-        "attempts": attempts,
-        "successes": successes,
+        "objects": result.objects,
+        "removed": result.removed,
+        "attempts": result.attempts,
+        "successes": result.successes,
         "reasons": dict(reasons),
-        "detect_s": detect_s,
+        "detect_s": [s.decision.timing["detect_s"] for s in result.steps],
     }
 
 
@@ -110,8 +87,10 @@ def main() -> None:
 
     workspace = Workspace()
     options = {name: json.loads(value) for name, value in args.detector_option}
-    detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND, **options)
-    reconstructor = GroundTruthDepthReconstructor()
+    # The best-scored grasp, feasible or not: the detector alone is measured.
+    oracle = make_agent(
+        "gt-depth", workspace, hand=SIMULATED_PANDA_HAND, select="best", detector_options=options
+    )
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)
     round_log = open(args.out / "grasp_ceiling_rounds.jsonl", "w")  # one line per round, as run
@@ -130,7 +109,7 @@ def main() -> None:
         rounds = []
         for r in range(int(n_rounds)):
             seed = args.seed + r
-            result = run_round(env, reconstructor, detector, workspace, seed)
+            result = run_round(env, oracle, seed)
             rounds.append(result)
             round_log.write(json.dumps({"scene": scene, "materials": materials, **result}) + "\n")
             round_log.flush()

@@ -18,7 +18,7 @@ on nothing: no true object surface point lies between its fingers. A warm start 
 lifted object's ghost proposes grasps on it. Time and RMSE ratios are taken against `scratch`
 on the same observation.
 
-    python -m benchmarks.nerf_warm_start --scenes pile packed --seeds 3 --grasps 3
+    python -m benchmarks.studies.nerf_warm_start --scenes pile packed --seeds 3 --grasps 3
 
 Rows go to benchmarks/results/<--name>.{json,md} (default nerf_warm_start).
 """
@@ -35,12 +35,13 @@ import torch
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import RESULTS_DIR, write_results
-from rgbgrasp_agent.grasping import SIMULATED_PANDA_HAND, make_detector
 from rgbgrasp_agent.nerf import preset
-from rgbgrasp_agent.policy import make_agent
-from rgbgrasp_agent.reconstruction import reconstruction_depth_rmse
-from rgbgrasp_agent.reconstruction.base import fuse_depth_maps
+from rgbgrasp_agent.policy import GraspingAgent, make_agent
 from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
+from rgbgrasp_env.protocol.round_loop import play_round
+from rgbgrasp_task.depth_metrics import depth_maps_rmse
+from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
+from rgbgrasp_task.point_cloud import fuse_depth_maps
 
 
 def object_surface(obs: dict, info: dict) -> np.ndarray:
@@ -68,9 +69,9 @@ def closes_on_nothing(grasp, objects: np.ndarray) -> bool:
 def score(agent, obs, info, workspace, stride: int) -> tuple[float, float, float]:
     """(seconds to reconstruct, depth RMSE in metres, 1 if the agent's grasp closes on nothing
     else 0; NaN when it finds no grasp) of one observation."""
-    plan = agent.plan(obs)
-    rmse = reconstruction_depth_rmse(
-        plan.reconstruction,
+    plan = agent.decide(obs)
+    rmse = depth_maps_rmse(
+        plan.depth_maps(stride),
         info["gt_depth"],
         obs["cam2world_cv"],
         obs["intrinsic_cv"],
@@ -83,6 +84,34 @@ def score(agent, obs, info, workspace, stride: int) -> tuple[float, float, float
         else float(closes_on_nothing(plan.grasp, object_surface(obs, info)))
     )
     return plan.timing["reconstruct_s"], float(rmse), empty
+
+
+class ScoreLaterObservations:
+    """Observes the oracle's round: fits the variants' first NeRF on the first observation (the
+    warm starts continue from it), scores every variant on each later one, and stops the round
+    after `grasps` oracle grasps."""
+
+    def __init__(self, agents: dict[str, GraspingAgent], grasps: int, stride: int, label: str):
+        self.agents, self.grasps, self.stride, self.label = agents, grasps, stride, label
+        self.seen = 0
+        self.scores: dict[str, list[tuple[float, float, float]]] = defaultdict(list)
+
+    def before_step(self, obs: dict, info: dict, decision) -> bool:
+        workspace = next(iter(self.agents.values())).workspace
+        if self.seen == 0:
+            first = self.agents["scratch"].reconstructor.reconstruct(obs)
+            for agent in self.agents.values():
+                if agent.reconstructor.warm_start_steps is not None:
+                    agent.reconstructor.continue_from(first)
+        else:
+            line = []
+            for run, agent in self.agents.items():
+                s = score(agent, obs, info, workspace, self.stride)
+                self.scores[run].append(s)
+                line.append(f"{run} {s[0]:.1f} s {1000 * s[1]:.1f} mm empty {s[2]:.0f}")
+            print(f"{self.label} grasp {self.seen}: " + " | ".join(line), flush=True)
+        self.seen += 1
+        return self.seen > self.grasps  # scored after `grasps` oracle grasps: stop
 
 
 def main() -> None:
@@ -108,7 +137,6 @@ def main() -> None:
         runs[f"warm {w}"] = (config, w, w)
         runs[f"warm-focus {w}"] = (focus, w, w)
 
-    detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND)  # the benchmark's
     rows = []
     for scene in args.scenes:
         env = gym.make(
@@ -117,7 +145,8 @@ def main() -> None:
             object_set="test",
         )
         workspace = env.unwrapped.workspace
-        oracle = make_agent("gt-depth", workspace, detector=detector)
+        hand = SIMULATED_PANDA_HAND  # the benchmark's
+        oracle = make_agent("gt-depth", workspace, hand=hand)
         scores = defaultdict(list)  # run -> [(s, rmse, on nothing)] per later observation
         for seed in range(args.seeds):
             torch.manual_seed(seed)
@@ -125,30 +154,21 @@ def main() -> None:
                 run: make_agent(
                     None,
                     workspace,
+                    hand=hand,
                     reconstructor=NerfReconstructor(
                         cfg, workspace, steps=args.steps, warm_start_steps=w
                     ),
-                    detector=detector,
                 )
                 for run, (cfg, w, _) in runs.items()
             }
-            obs, info = env.reset(seed=seed)
-            first = agents["scratch"].reconstructor.reconstruct(obs)
-            for agent in agents.values():
-                if agent.reconstructor.warm_start_steps is not None:
-                    agent.reconstructor.continue_from(first)
-            for grasp in range(args.grasps):
-                action = oracle.act(obs, info)
-                obs, _, terminated, _, info = env.step(action)
-                if terminated or action["no_grasp"]:
-                    print(f"{scene} seed {seed}: the round ended after {grasp + 1} grasps")
-                    break
-                line = []
-                for run, agent in agents.items():
-                    s = score(agent, obs, info, workspace, args.rmse_stride)
-                    scores[run].append(s)
-                    line.append(f"{run} {s[0]:.1f} s {1000 * s[1]:.1f} mm empty {s[2]:.0f}")
-                print(f"{scene} seed {seed} grasp {grasp + 1}: " + " | ".join(line), flush=True)
+            observer = ScoreLaterObservations(
+                agents, args.grasps, args.rmse_stride, f"{scene} seed {seed}"
+            )
+            result = play_round(env, oracle, seed, observer=observer)
+            if result.end != "stopped":
+                print(f"{scene} seed {seed}: the round ended after {len(result.steps)} grasps")
+            for run, values in observer.scores.items():
+                scores[run].extend(values)
         env.close()
         if not scores["scratch"]:
             continue

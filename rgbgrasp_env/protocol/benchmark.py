@@ -1,0 +1,91 @@
+"""Running (or continuing) a config's rounds into a run directory."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rgbgrasp_env.protocol.config import ProtocolConfig
+from rgbgrasp_env.protocol.executors import BACKENDS, run_tasks
+from rgbgrasp_env.protocol.progress import Progress
+from rgbgrasp_env.protocol.records import RoundKey, round_key
+from rgbgrasp_env.protocol.run_dir import RunLog, open_run_dir
+from rgbgrasp_env.protocol.runner import RoundWorker
+
+
+def rounds_to_run(config: ProtocolConfig, committed: set[RoundKey]) -> list[RoundKey]:
+    """The config's rounds not yet committed, round-major: a run stopped part-way has about as
+    many rounds in every cell, so its partial tables compare policies on the same scenes."""
+    return [
+        (*cell, r)
+        for r in range(config.rounds)
+        for cell in config.cells()
+        if (*cell, r) not in committed
+    ]
+
+
+def run_benchmark(
+    config: ProtocolConfig,
+    run_dir: Path,
+    workers: int = 1,
+    max_rounds: int | None = None,
+    backend: str = "local",
+    report: Callable[[Path], Any] | None = None,
+) -> int:
+    """Run (or continue) the config's rounds in `run_dir`; returns the number of rounds that
+    failed with an error (they are not committed: `--resume` retries them).
+
+    `max_rounds` stops after that many new rounds (chunked runs, tests). `backend` and
+    `workers` choose where rounds run (`executors.run_tasks`); only this process writes the run
+    directory. `report(run_dir)`, when given, writes the run's tables at the end, and also when
+    a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one) stops the run, from the rounds
+    committed before the stop; the interrupt is then raised again.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}: use one of {BACKENDS}")
+    if not config.policies:
+        raise ValueError("the config names no policy")
+    run_dir = Path(run_dir)
+    committed = open_run_dir(config, run_dir)
+    todo = rounds_to_run(config, {round_key(r) for r in committed})
+    if max_rounds is not None:
+        todo = todo[:max_rounds]
+    print(f"{run_dir}: {len(committed)} rounds done, {len(todo)} to run", flush=True)
+    log = RunLog(run_dir)
+    handler = _Handler(log, Progress(len(todo), len(committed), workers, committed))
+    try:
+        run_tasks(RoundWorker(config), todo, handler, workers=workers, backend=backend)
+    except KeyboardInterrupt:
+        handler.progress.close()
+        log.close()
+        if report is not None:
+            report(run_dir)
+        print(f"\ninterrupted; continue with --resume {run_dir}", file=sys.stderr)
+        raise
+    finally:
+        handler.progress.close()
+        log.close()
+    if report is not None:
+        report(run_dir)
+    return handler.errors
+
+
+class _Handler:
+    """Writes what the workers send: attempt lines as they come, a round's line to commit it."""
+
+    def __init__(self, log: RunLog, progress: Progress) -> None:
+        self.log, self.progress, self.errors = log, progress, 0
+
+    def on_event(self, kind: str, payload: dict) -> None:
+        if kind == "attempt":
+            self.log.attempt(payload)
+
+    def on_done(self, key: RoundKey, line: dict) -> None:
+        self.log.commit(line)
+        self.progress.round(line)
+
+    def on_error(self, key: RoundKey, traceback: str) -> None:
+        self.errors += 1
+        print(f"round {list(key)} failed:\n{traceback}", file=sys.stderr)

@@ -1,0 +1,99 @@
+"""The progress of a long run: a tqdm bar of rounds done out of all rounds (the rounds done before
+a resume included), the running success and declutter rates over every committed round, the
+time left, and one printed line per finished round."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+
+from tqdm import tqdm
+
+
+class Progress:
+    """Rounds done, running SR/DR, and time left, for `total` rounds to run now after
+    `done_before` committed ones (`before`: their lines, so the rates count them).
+
+    `parallel` is how many rounds run at once. When one finishes, the others are on average
+    half-way through theirs; the time-left estimate counts that work, so it is not twice too
+    high early in a run with two workers. The bar shows only on a terminal (`disable=None`);
+    the line per round is always printed.
+    """
+
+    def __init__(
+        self,
+        total: int,
+        done_before: int = 0,
+        parallel: int = 1,
+        before: Sequence[dict] = (),
+        bar: bool = True,
+    ) -> None:
+        self.total, self.done_before, self.parallel = total, done_before, max(parallel, 1)
+        self.done = 0
+        self.successes = sum(r["successes"] for r in before)
+        self.attempts = sum(r["attempts"] for r in before)
+        self.removed = sum(r["removed"] for r in before)
+        self.objects = sum(r["objects"] for r in before)
+        self.start = time.perf_counter()
+        self.bar = tqdm(
+            total=done_before + total,
+            initial=done_before,
+            unit="round",
+            dynamic_ncols=True,
+            disable=None if bar else True,
+            file=sys.stderr,
+            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} rounds [{elapsed}{postfix}]",
+        )
+        self._postfix()
+
+    def seconds_left(self, elapsed: float) -> float:
+        """Estimated seconds until all `total` rounds are done, after `elapsed` seconds."""
+        in_flight = min(self.parallel - 1, self.total - self.done)
+        work = self.done + 0.5 * in_flight
+        return (self.total - work) * elapsed / work
+
+    def rates(self) -> tuple[float, float]:
+        """Running (SR, DR) over every committed round."""
+        return self.successes / max(self.attempts, 1), self.removed / max(self.objects, 1)
+
+    def round(self, line: dict) -> None:
+        """A round was committed: count it, print its line, move the bar."""
+        self.done += 1
+        self.successes += line["successes"]
+        self.attempts += line["attempts"]
+        self.removed += line["removed"]
+        self.objects += line["objects"]
+        elapsed = time.perf_counter() - self.start
+        sr, dr = self.rates()
+        tqdm.write(
+            f"[{self.done_before + self.done}/{self.done_before + self.total}] "
+            f"{line['method']} {line['scene']} {line['materials']} {line['trajectory']} "
+            f"seed {line['seed']}: {line['successes']}/{line['attempts']} grasps, "
+            f"{line['removed']}/{line['objects']} removed ({line['end']}) | running SR "
+            f"{sr:.0%} DR {dr:.0%} | {elapsed:.0f} s, ~{self.seconds_left(elapsed):.0f} s left",
+            file=sys.stdout,
+        )
+        sys.stdout.flush()
+        self.bar.update(1)
+        self._postfix()
+
+    def _postfix(self) -> None:
+        sr, dr = self.rates()
+        parts = [f"SR {sr:.0%}", f"DR {dr:.0%}"] if self.done_before + self.done else []
+        if self.done:
+            left = self.seconds_left(time.perf_counter() - self.start)
+            parts.append(f"~{_duration(left)} left")
+        self.bar.set_postfix_str(", ".join(parts), refresh=True)  # tqdm puts ", " before it
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _duration(seconds: float) -> str:
+    """'42 s', '12 min', '3.5 h'."""
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 2 * 3600:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"

@@ -1,0 +1,123 @@
+"""The protocol's config: specs any process rebuilds, config.json in both formats (the committed
+runs' old one resumes as it is), trajectory files by label, and no agent code imported."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rgbgrasp_env.protocol import (
+    METHOD_POLICY_FACTORY,
+    PolicySpec,
+    ProtocolConfig,
+    config_from_json,
+    config_to_json,
+    load_config,
+    method_spec,
+    round_key,
+    rounds_to_run,
+    run_benchmark,
+    trajectory_file_entry,
+    user_policy_spec,
+)
+from rgbgrasp_env.protocol.run_dir import AnotherConfigError, open_run_dir
+from rgbgrasp_env.trajectories import TrajectoryConfig, circular_trajectory
+from rgbgrasp_task.workspace import Workspace
+
+COMMITTED_RUNS = sorted((Path(__file__).parents[2] / "benchmarks/results/runs").iterdir())
+
+
+def test_the_protocol_imports_no_agent_code():
+    code = (
+        "import sys, rgbgrasp_env.protocol, rgbgrasp_env.protocol.diagnosis, "
+        "rgbgrasp_env.protocol.statistics, rgbgrasp_env.protocol.replay\n"
+        "top = {m.split('.')[0] for m in sys.modules}\n"
+        "bad = sorted(top & {'rgbgrasp_agent', 'benchmarks'})\n"
+        "print(bad)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
+
+
+@pytest.mark.parametrize("run_dir", COMMITTED_RUNS, ids=lambda p: p.name)
+def test_a_committed_run_loads_in_the_old_format_and_resumes_with_nothing_to_do(
+    run_dir: Path, tmp_path: Path
+):
+    config = load_config(run_dir)
+    old = json.loads((run_dir / "config.json").read_text())
+    assert config.policy_names == tuple(old["methods"])
+    assert all(p.factory == METHOD_POLICY_FACTORY for p in config.policies)
+    assert config.policies[0].options == {"method": old["methods"][0]}  # no NeRF steps set
+    assert (config.trajectories, config.rounds) == (tuple(old["trajectories"]), old["rounds"])
+    copy = tmp_path / run_dir.name
+    shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("*.png", "summary*"))
+    committed = open_run_dir(config, copy)  # not "another config"
+    assert rounds_to_run(config, {round_key(r) for r in committed}) == []
+    assert run_benchmark(config, copy) == 0
+    assert (copy / "config.json").read_text() == (run_dir / "config.json").read_text()
+    assert (copy / "rounds.jsonl").read_text() == (run_dir / "rounds.jsonl").read_text()
+    with pytest.raises(AnotherConfigError, match="another config"):
+        open_run_dir(ProtocolConfig(policies=config.policies, rounds=1), copy)
+
+
+def test_old_nerf_step_fields_become_the_nerf_methods_reconstructor_options():
+    old = {"methods": ["rgbgrasp", "gt-depth"], "nerf_steps": 5, "nerf_warm_start_steps": 2}
+    config = config_from_json({**old, "rounds": 3, "image_size": [48, 64]})
+    nerf, oracle = config.policies
+    assert nerf.options == {
+        "method": "rgbgrasp",
+        "reconstructor_options": {"steps": 5, "warm_start_steps": 2},
+    }
+    assert oracle.options == {"method": "gt-depth"}
+    assert config.image_size == (48, 64) and config.rounds == 3
+    assert config_from_json(config_to_json(config)) == config
+
+
+def test_a_config_round_trips_through_json_with_user_policies_and_trajectory_files(
+    tmp_path: Path,
+):
+    poses = circular_trajectory(Workspace(), 45.0, 3, TrajectoryConfig()).T_world_cam
+    np.save(tmp_path / "views.npy", poses)
+    label, path = trajectory_file_entry(tmp_path / "views.npy")
+    assert label.startswith("user-") and Path(path).is_absolute()
+    config = ProtocolConfig(
+        policies=(
+            method_spec("rgbd-fused", detector="mydetectors:Top", detector_options={"k": 2}),
+            user_policy_spec("mypolicies:make", options={"width": 0.07}),
+        ),
+        trajectories=("circular-22.5", label),
+        trajectory_files={label: path},
+    )
+    assert config.policy_names == ("rgbd-fused", "make")
+    assert config.policy("rgbd-fused").round_labels() == {
+        "policy": "rgbd-fused",
+        "detector": "mydetectors:Top",
+        "reconstructor": None,
+    }
+    assert config.policy("make").round_labels()["policy"] == "mypolicies:make"
+    again = config_from_json(json.loads(json.dumps(config_to_json(config))))
+    assert again == config
+    np.testing.assert_array_equal(config.trajectory(label), poses)
+    assert config.trajectory("circular-22.5") == "circular-22.5"
+    np.save(tmp_path / "views.npy", poses[:2])  # the file changed under the run
+    with pytest.raises(ValueError, match="changed since the run began"):
+        config.trajectory(label)
+
+
+def test_bad_specs_fail_when_made():
+    with pytest.raises(ValueError, match="module:attr"):
+        PolicySpec("x", "not_an_entry_point")
+    with pytest.raises(ValueError, match="JSON-able"):
+        PolicySpec("x", "m:f", options={"a": object()})
+    with pytest.raises(ValueError, match="distinct"):
+        ProtocolConfig(policies=(method_spec("gt-depth"), method_spec("gt-depth")))
+    with pytest.raises(ValueError, match="unknown trajectory"):
+        ProtocolConfig(trajectories=("spiral",))
+    spec = user_policy_spec("mypolicies:make", name="mine")
+    assert spec.name == "mine" and spec.labels == {"policy": "mypolicies:make"}
