@@ -44,14 +44,12 @@ from rgbgrasp_env.protocol import (
     PolicySpec,
     ProtocolConfig,
     load_config,
-    make_env,
     method_spec,
     trajectory_file_entry,
     user_policy_spec,
 )
 from rgbgrasp_env.protocol import run_benchmark as run_protocol
-from rgbgrasp_env.protocol.config import config_from_json, field_docs
-from rgbgrasp_env.protocol.records import rewrite_jsonl
+from rgbgrasp_env.protocol.config import field_docs
 from rgbgrasp_task.options import parse_option
 from rgbgrasp_task.registry import is_entry_point, resolve_entry_point
 
@@ -116,16 +114,27 @@ def builtin_method_specs(
                 recon["steps"] = nerf_steps
             if nerf_warm_start_steps is not None:
                 recon["warm_start_steps"] = nerf_warm_start_steps
+        part_detector = detector or base.pop("detector", None)
+        part_reconstructor = reconstructor or base.pop("reconstructor", None)
         spec = method_spec(
             method,
-            detector=detector or base.pop("detector", None),
+            name=variant_name(method, part_detector, part_reconstructor),
+            detector=part_detector,
             detector_options={**base.pop("detector_options", {}), **(detector_options or {})},
-            reconstructor=reconstructor or base.pop("reconstructor", None),
+            reconstructor=part_reconstructor,
             reconstructor_options=recon,
         )
         base.pop("method", None)
         specs.append(dataclasses.replace(spec, options={**base, **spec.options}))
     return specs
+
+
+def variant_name(method: str, detector: str | None, reconstructor: str | None) -> str:
+    """A method's name in the records when parts replace its own: "gt-depth+vgn",
+    "rgbd-fused+MyDetector" (an entry point by its attribute), so that run directories of
+    several variants go into one report without their rounds colliding."""
+    parts = [p.partition(":")[2].split(".")[-1] or p for p in (reconstructor, detector) if p]
+    return "+".join([method, *parts])
 
 
 def benchmark_config(
@@ -154,19 +163,6 @@ def run_benchmark(
     from benchmarks.report import write_summary
 
     return run_protocol(config, run_dir, workers, max_rounds, backend, report=write_summary)
-
-
-# The names of the benchmark before the protocol moved into rgbgrasp_env.protocol, for the
-# studies that still import them (benchmarks/nerf_cloud_stride.py); remove once they are ported.
-__all__ = ["benchmark_config", "load_config", "main", "make_env", "parse_args", "rewrite_jsonl"]
-__all__ += ["run_benchmark", "BenchmarkConfig"]
-
-
-def BenchmarkConfig(**fields: Any) -> ProtocolConfig:  # noqa: N802
-    """Deprecated: a config from the old field names (`methods`, `nerf_steps`,
-    `nerf_warm_start_steps`, ...), as `load_config` reads an old config.json; use
-    `benchmark_config`."""
-    return config_from_json(fields)
 
 
 def parse_policy(text: str) -> tuple[str | None, str]:
@@ -391,6 +387,19 @@ def run_name(config: ProtocolConfig) -> str:
     return f"{names}_{config.robot}_{time.strftime('%Y%m%d-%H%M%S')}"
 
 
+def check_policies_build(config: ProtocolConfig) -> None:
+    """Build every policy once, here, so that a bad part (a detector without its checkpoint, an
+    option no factory takes) stops the run with its error before any round, not in every
+    worker's every round."""
+    from rgbgrasp_task.workspace import Workspace
+
+    for spec in config.policies:
+        try:
+            spec.build(Workspace())
+        except Exception as error:  # whatever a user's factory raises, named with its policy
+            raise SystemExit(f"policy {spec.name!r} cannot be built: {error}") from None
+
+
 def _interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
@@ -410,6 +419,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         run_dir = args.out or RUNS_DIR / run_name(config)
         if (run_dir / "rounds.jsonl").exists():
             raise SystemExit(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
+        check_policies_build(config)
     try:
         errors = run_benchmark(config, run_dir, args.workers, args.max_rounds, args.backend)
     except KeyboardInterrupt:

@@ -34,11 +34,7 @@ from pathlib import Path
 
 from benchmarks.report import method_order, write_report
 from benchmarks.results_file import RESULTS_DIR
-from rgbgrasp_env.protocol.records import load_runs, read_jsonl, round_key
-from rgbgrasp_env.protocol.statistics import ratio_ci95
-
-__all__ = ["load_runs", "main", "ratio_ci95", "read_jsonl", "round_key", "write_report"]
-"""`main`, and the names studies import from here (they live in the protocol now)."""
+from rgbgrasp_env.protocol.records import load_runs
 
 ROOT = Path(__file__).resolve().parent.parent
 UNCOMMITTED_DIR = ROOT / "runs" / "report"

@@ -43,7 +43,6 @@ from rgbgrasp_env.protocol import (
     make_env,
     play_round,
     replay_round,
-    replay_to,
     user_policy_spec,
 )
 from rgbgrasp_env.protocol.records import attempt_lines
@@ -54,7 +53,7 @@ from rgbgrasp_task.policy import Decision
 from rgbgrasp_task.rotations import pose_from_position_quaternion
 
 __all__ = ["DrawSteps", "close_view_poses", "draw_hand", "hand_outline", "image_grid", "main"]
-__all__ += ["play_live", "replay_logged", "replay_to"]  # replay_to: for the studies
+__all__ += ["play_live", "replay_logged"]
 
 CLOSE_VIEW_DISTANCE_M = 0.3
 """Distance of the close views' cameras from the grasp's TCP."""

@@ -16,8 +16,9 @@ Detecting grasps (the agent builds the scene estimate from its reconstruction)::
     points_only = detector.detect_points(points, workspace, hand=SIMULATED_PANDA_HAND)
 
 `detector.last_counts` says how many candidates survived each check of the last call, which is
-where to look when a cloud gives no grasp. `collision.in_collision(points, grasp, table_z,
-hand, sweep)` is an exact (slow) check of one grasp against a cloud, for any detector's output.
+where to look when a cloud gives no grasp. `rgbgrasp_task.hand_collision.in_collision(points,
+grasp, table_z, hand, sweep)` is an exact (slow) check of one grasp against a cloud, for any
+detector's output.
 
 Your own detector is anything with `detect(scene, *, seed=None) -> list[Grasp]`. Read what it
 needs from the scene: `scene.cloud.points` (built on first access only), or

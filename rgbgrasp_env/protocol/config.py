@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbgrasp_env.trajectories import load_trajectory_file, trajectory_label
 from rgbgrasp_task.registry import is_entry_point, resolve_entry_point
 
 METHOD_POLICY_FACTORY = "rgbgrasp_agent.policy:method_policy"
@@ -200,20 +201,6 @@ def _check_trajectory_name(name: str) -> None:
 
     if not is_entry_point(name):
         parse_trajectory_name(name)
-
-
-def load_trajectory_file(path: str | Path) -> np.ndarray:
-    """(V, 4, 4) camera-to-world poses (OpenCV, metres) of a .npy file, checked."""
-    from rgbgrasp_env.trajectories import load_trajectory_file as load
-
-    return load(path)
-
-
-def trajectory_label(poses: np.ndarray) -> str:
-    """ "user-<hash>": what records call user-given poses, the same for the same poses."""
-    from rgbgrasp_env.trajectories import trajectory_label as label
-
-    return label(np.asarray(poses, dtype=float))
 
 
 def trajectory_file_entry(path: str | Path) -> tuple[str, str]:

@@ -49,6 +49,7 @@ from rgbgrasp_env.protocol.replay import replay_round
 from rgbgrasp_env.protocol.runner import make_env
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import SIMULATED_PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand_collision import points_in_hand
 from rgbgrasp_task.rotations import pose_from_position_quaternion
 
 SURFACE_SAMPLES = 5000
@@ -83,36 +84,6 @@ class GraspDiagnosis:
     the grasp or on its way in."""
     kind: str
     """One of `KINDS`."""
-
-
-def hand_boxes(width: float, hand: HandGeometry, sweep: float = 0.0) -> np.ndarray:
-    """(3, 2, 3) boxes in the TCP frame: [left finger, right finger, casing] x [min, max]
-    corner, the fingers open to `width`; `sweep` extends every box backwards along the approach
-    (the straight way in from a pose that far behind). The agent's detectors model the hand
-    with the same boxes; the protocol keeps its own copy so as to import no agent code."""
-    half = 0.5 * width
-    t = hand.finger_thickness
-    fx = 0.5 * hand.finger_width
-    px, py = 0.5 * hand.palm_thickness, 0.5 * hand.palm_width
-    back = hand.palm_z - hand.palm_length - sweep
-    return np.array(
-        [
-            [[-fx, -half - t, hand.palm_z - sweep], [fx, -half, hand.tip_z]],
-            [[-fx, half, hand.palm_z - sweep], [fx, half + t, hand.tip_z]],
-            [[-px, -py, back], [px, py, hand.palm_z]],
-        ]
-    )
-
-
-def points_in_hand(
-    points: np.ndarray, grasp: Grasp, hand: HandGeometry, sweep: float = 0.0, margin: float = 0.0
-) -> np.ndarray:
-    """Mask of the (N, 3) world points inside the hand at `grasp` (boxes grown by `margin`)."""
-    local = (np.asarray(points, dtype=float) - grasp.position) @ grasp.rotation
-    boxes = hand_boxes(grasp.width, hand, sweep)
-    lo, hi = boxes[:, 0] - margin, boxes[:, 1] + margin
-    inside = np.all((local[:, None, :] >= lo) & (local[:, None, :] <= hi), axis=2)
-    return inside.any(axis=1)
 
 
 def closing_region_mask(points: np.ndarray, grasp: Grasp, hand: HandGeometry) -> np.ndarray:

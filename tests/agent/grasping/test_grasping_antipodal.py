@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from rgbgrasp_agent.grasping.antipodal import AntipodalGraspDetector, table_layer
-from rgbgrasp_agent.grasping.collision import hand_below_table, in_collision
 from rgbgrasp_agent.grasping.registry import make_detector
 from rgbgrasp_agent.grasping.scene import PointCloud, SceneEstimate
 from rgbgrasp_agent.grasping.synthetic import Primitive, sample_scene
 from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND
+from rgbgrasp_task.hand_collision import hand_below_table, in_collision
 from rgbgrasp_task.workspace import Workspace
 
 YAW = np.deg2rad(30.0)

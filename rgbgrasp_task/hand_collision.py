@@ -1,10 +1,12 @@
-"""Exact point-versus-hand collision test of one grasp: the reference for any detector.
+"""Exact point-versus-hand collision test of one grasp: the reference for any detector, and the
+hand model the failure diagnosis sets grasps against true surfaces with.
 
 Slow next to the built-in detector's depth maps (it transforms the whole cloud per grasp) but
-exact, so it serves to verify a detector's grasps (tests use it on the built-in one) or to filter
-those of an external detector. The hand is the boxes of `HandGeometry` in the TCP frame, the
-fingers open to the grasp's width; `sweep` extends every box backwards along the approach,
-covering the straight path in from a pre-grasp pose that far behind.
+exact, so it serves to verify a detector's grasps (tests use it on the built-in one), to filter
+those of an external detector, or to judge a grasp against ground truth. The hand is the boxes
+of `HandGeometry` in the TCP frame, the fingers open to the grasp's width; `sweep` extends every
+box backwards along the approach, covering the straight path in from a pre-grasp pose that far
+behind.
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rgbgrasp_agent.grasping import Grasp
-from rgbgrasp_agent.grasping.collision import hand_below_table, in_collision, points_in_hand
+from rgbgrasp_task.grasp import Grasp
+from rgbgrasp_task.hand_collision import hand_below_table, in_collision, points_in_hand
 
 
 def _down(position, width=0.05) -> Grasp:
