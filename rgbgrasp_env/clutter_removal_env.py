@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -17,10 +18,22 @@ from rgbgrasp_env.camera import CameraIntrinsics
 from rgbgrasp_env.depth_sensor import D415Config, simulate_sensor_depth
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig, execute_grasp
 from rgbgrasp_env.materials import MATERIAL_MODES, assign_materials, table_material
-from rgbgrasp_env.objects import ObjectMesh, load_mesh_folder, procedural_object_set
-from rgbgrasp_env.rendering import RenderedView, ViewRenderer
+from rgbgrasp_env.objects import (
+    MESH_FIT_MODES,
+    ObjectMesh,
+    load_mesh_folder,
+    procedural_object_set,
+)
+from rgbgrasp_env.rendering import ProcessLocalRenderer, RenderedView, ViewRenderer
 from rgbgrasp_env.robot import HAND, HOME_Q, PandaIK
-from rgbgrasp_env.robot_control import ArmController, FlyingHandController, RobotController
+from rgbgrasp_env.robot_control import (
+    ArmController,
+    CaptureObstacles,
+    FlyingHandController,
+    RobotController,
+    ViewPlan,
+)
+from rgbgrasp_env.rotations import pose_matrix
 from rgbgrasp_env.scene import (
     OVERVIEW_CAMERA,
     World,
@@ -36,17 +49,33 @@ from rgbgrasp_env.trajectories import (
     prepare_trajectory,
 )
 from rgbgrasp_task.grasp import no_grasp_action, parse_action
-from rgbgrasp_task.rotations import pose_from_position_quaternion
 from rgbgrasp_task.workspace import Workspace
 
 SCENES = ("pile", "packed")
 ROBOTS = ("panda", "flying")
 QUATERNION_NORM_TOLERANCE = 1e-2
 """How far from 1 a grasp quaternion's norm may be before the action is not a rotation."""
+CAPTURE_CLEARANCE_M = 0.02
+"""Default of `capture_clearance`: how far the robot must stay from the clutter while capturing."""
+CAPTURE_MOVE_TOLERANCE = (0.002, 2.0)
+"""(metres, degrees): an object that moves more during a capture is reported as moved."""
 
 
 class TrajectoryUnreachableError(RuntimeError):
-    """A view of the camera trajectory lies outside what the arm can reach."""
+    """Views of the camera trajectory that the robot must not fly to, all named in the message
+    and in `problems` (view index -> why): outside the Panda's reach, or (the subclass
+    `TrajectoryClearanceError`) too close to the clutter."""
+
+    def __init__(self, message: str, problems: dict[int, str] | None = None) -> None:
+        super().__init__(message)
+        self.problems = dict(problems or {})
+        """View index -> why it must not be flown."""
+
+
+class TrajectoryClearanceError(TrajectoryUnreachableError):
+    """Views of the camera trajectory (or the arm's path to them) that would bring the robot
+    within `capture_clearance` of the objects or the table: flying them would push the clutter.
+    Raised, like `TrajectoryUnreachableError`, before the robot moves."""
 
 
 class ClutterRemovalEnv(gym.Env):
@@ -59,6 +88,41 @@ class ClutterRemovalEnv(gym.Env):
     wrist camera along a trajectory and captures the views: the observation. The policy answers
     with one 6-DoF grasp; the arm executes it (VGN's protocol: pregrasp 5 cm back, approach,
     close, lift 10 cm) and a held object is removed. Episode = one clutter-removal round.
+
+    A capture never moves the objects. The whole trajectory is planned before the robot moves
+    (`RobotController.plan_camera_views`) and refused, with every bad view named (index and
+    why) in the message and in the exception's `problems`, when a view is outside the Panda's
+    reach (`TrajectoryUnreachableError`) or too close to the scene
+    (`TrajectoryClearanceError`, a subclass): at the view, or along the arm's joint-space
+    path to it (checked at points close enough that no part of the robot moves farther than
+    the clearance between two of them), a collision geom of a moving robot body (arm links,
+    hand, fingers) comes within `capture_clearance` (2 cm) of the collision geometry of an
+    object on the table or of the table top; or, at the view, the camera itself, which has no
+    geometry in the model, is within it of an object's bounding box or of the table top. The
+    built-in trajectories with their default `TrajectoryConfig` (0.40-0.60 m above the table)
+    are not refused. Objects are still watched: any that moves by more than
+    `CAPTURE_MOVE_TOLERANCE` (2 mm or 2 degrees) during a capture is listed in
+    `info["capture_moved_objects"]`.
+
+    An object that leaves the workspace (2 cm margin) without being grasped, pushed by a grasp
+    attempt or a capture or rolling away as the scene settles, is lost: it is removed from the
+    scene, counted in `objects_lost` and not in `objects_removed` or `objects_remaining`. So
+    `objects_at_start = objects_removed + objects_lost + objects_remaining` at every step, and
+    the declutter rate, `objects_removed / objects_at_start`, counts only grasped objects.
+
+    A scene holds `num_objects` objects or fewer: a pile loses those that roll out of the
+    workspace after the drop box is lifted, and a packed scene drops those that find no free
+    upright spot in 50 draws (they count in neither `objects_at_start` nor `objects_lost`;
+    `info["objects_not_placed"]` names them and why, and the first such round of an env
+    warns). Measured with the built-in test set, 5 objects and the full arm over seeds 0-99:
+    5 are placed in 87 pile and 74 packed rounds and 4 in the others (seeds 0-19: 15 and 15 of
+    20; seeds 0, 1 and 2 of the pile all give 4, which is why short runs see 4 "in most
+    rounds"). In a pile, one object rolls over the workspace edge when the box is lifted
+    (bottles most often, then boxes, cups, a sphere, a can, a prism); in a packed scene, the
+    last object drawn (24 of 26 times; the fourth twice) is a wide one, 8-11 cm across its
+    footprint's diagonal (cups, bowls, boxes, irregular shapes), and finds no spot clear of the
+    others in its 50 draws. This is kept as it is: any change that placed them would
+    change the scenes of those seeds and so every published result.
 
     ## Observation Space
     A `Dict`, V views of H x W pixels:
@@ -78,7 +142,8 @@ class ClutterRemovalEnv(gym.Env):
       the finger closing direction, origin between the finger pads (`robot.HandGeometry`);
     - `width`: (1,) float64, opening before closing, metres, in [0, 0.08];
     - `no_grasp`: 0 or 1; 1 means the policy found no grasp, which ends the round.
-    A malformed action (missing key, wrong shape, NaN or inf) raises `ValueError`. A
+    A malformed action (missing key, wrong shape, NaN or inf, `no_grasp` other than 0 or 1)
+    raises `ValueError`. A
     well-formed action the robot must not execute (a quaternion whose norm is not within
     `QUATERNION_NORM_TOLERANCE` of 1, a position outside the workspace grown by 5 cm, a width
     outside [0, 0.08]) is a failed attempt with `info["failure_reason"] = "invalid_action"`
@@ -88,22 +153,30 @@ class ClutterRemovalEnv(gym.Env):
     1 for a successful grasp (an object still between the fingers after the lift), else 0.
 
     ## Episode End
-    Terminated when the workspace is clear, when the policy says `no_grasp`, or after
+    Terminated when the workspace is clear (no object left: grasped or lost, also when the
+    step's capture lost the last ones), when the policy says `no_grasp`, or after
     `max_consecutive_failures` (2) failed attempts in a row. Never truncated by the env: a
-    round ends within 2 x (number of objects) + 1 steps. When the episode terminates, the
-    returned observation is the last captured one (no new trajectory is flown).
+    round ends within 2 x (number of objects) + 1 steps. When the episode terminates before
+    the capture, the returned observation is the last captured one (no trajectory is flown).
 
     ## Info
     - `gt_depth` (V, H, W) float32: ground-truth z-depth of each view (metres, 0 = nothing hit;
       transparent objects are solid); `gt_segmentation` (V, H, W) int32: 1 + index of the
       object seen, 0 elsewhere; `gt_object_poses` (N, 4, 4): world poses of all N objects of
       the scene, `gt_object_present` (N,) bool; `object_names`, `object_materials`;
-    - `objects_at_start`, `objects_removed`, `objects_remaining`, `attempts`, `successes`:
-      the round's running counts; `outcome` ("success" | "failure" | "no_grasp"),
+    - `objects_requested` (`num_objects`), `objects_at_start` (placed), `objects_removed`
+      (grasped), `objects_lost` (left the workspace ungrasped), `objects_remaining`,
+      `attempts`, `successes`: the round's running counts; `objects_not_placed`: a list of
+      {"name", "reason": "left_workspace" | "no_free_place"} for the requested objects the
+      scene could not hold; `outcome` ("success" | "failure" | "no_grasp"),
       `failure_reason`, `grasped_object` of the last attempt; `timing` (seconds per stage);
     - `trajectory` (its label: the name, or "user-<hash>" for poses; see
       `rgbgrasp_env.trajectories.trajectory_label`), `view_range_deg` (the angle the views sweep
-      about the scene), `target_cam2world_cv` (the poses asked for).
+      about the scene), `target_cam2world_cv` (the poses asked for);
+    - `capture_moved_objects`: the objects the last capture moved, a list of {"index",
+      "name", "distance_m", "rotation_deg", "lost"} (empty when none did or no capture ran).
+    Every array in `info` (and in the observation) is a fresh copy, never shared with the
+    env, with another step's `info` or with the caller's trajectory array.
 
     ## Arguments
     - `scene`: "pile" or "packed"; `num_objects`: objects per scene (default 5);
@@ -120,10 +193,39 @@ class ClutterRemovalEnv(gym.Env):
       GraspNeRF simulate); `show_robot_in_views`: draw the robot in the wrist views;
     - `sensor_depth`: add simulated D415 depth to the observation; `sensor_config`;
     - `object_set`: "train" | "test" (the procedural split), a folder of .obj/.stl meshes, or
-      a sequence of `ObjectMesh`; `workspace`; `render_mode`: "rgb_array" (overview camera).
+      a sequence of `ObjectMesh`; `workspace`; `render_mode`: "rgb_array" (overview camera);
+    - `mesh_fit`: how a folder's meshes are scaled: "longest" (default: the longest side
+      becomes `mesh_fit_size`, default 6.5 cm, the 8 cm opening less 1.5 cm, so any shape,
+      thin and flat ones included, can be grasped across any side and 5 fit a packed scene),
+      "narrow" (the former rule: the narrower horizontal side becomes 5 cm, which blows a
+      domino up to 20 x 5 x 40 cm) or "metres" (the file is in metres; kept as it is);
+      `mesh_fit_size`: metres, None for the fit's default
+      (`rgbgrasp_env.objects.DEFAULT_FIT_SIZE_M`);
+    - `capture_clearance`: metres the robot keeps from the objects and the table while
+      capturing (default 2 cm; see Description; 0 refuses only touching).
+
+    ## Exceptions
+    - `TrajectoryUnreachableError` (from `reset` and `step`, before the robot moves): views of
+      the trajectory the Panda cannot reach; the message names every one (index, camera
+      position, why) and `problems` maps view index -> why. `robot="flying"` reaches any pose.
+    - `TrajectoryClearanceError`, its subclass: every bad view is only too close to the scene
+      (see Description); a trajectory with both kinds of bad views raises the base class.
+    - `rgbgrasp_env.rendering.ForkedGLContextError`: rendering in a process forked while a
+      MuJoCo renderer that this package does not own held the parent's EGL display (instead
+      of hanging). The env's own renderers are made per process and closed before every fork,
+      so `gym.make_vec(..., vectorization_mode="async")` works after rendering in the parent.
+    - `ValueError`: a malformed action (see Action Space) or a bad argument.
 
     ## Version History
-    - v0: initial release.
+    - v0: initial release. Later fixes keep the built-in scenes and observations of every seed
+      byte-identical: captures are planned and refused when too close to the scene
+      (`TrajectoryClearanceError`, `capture_clearance`) and report moved objects; objects that
+      leave the workspace are counted as lost (`objects_lost`), also after a capture; every
+      unreachable view is named; `objects_requested`, `objects_not_placed` and a warning when
+      a scene holds fewer objects; info arrays are fresh copies; removed objects stay parked
+      instead of falling forever; async vector envs no longer hang after the parent rendered;
+      `no_grasp` other than 0 or 1 raises. User mesh folders are now scaled with
+      `mesh_fit="longest"` (6.5 cm); pass `mesh_fit="narrow"` for the former scenes.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -147,6 +249,9 @@ class ClutterRemovalEnv(gym.Env):
         show_robot_in_views: bool = False,
         max_consecutive_failures: int = 2,
         render_mode: str | None = None,
+        capture_clearance: float = CAPTURE_CLEARANCE_M,
+        mesh_fit: str = "longest",
+        mesh_fit_size: float | None = None,
     ) -> None:
         if scene not in SCENES:
             raise ValueError(f"unknown scene {scene!r}: use one of {SCENES}")
@@ -158,10 +263,16 @@ class ClutterRemovalEnv(gym.Env):
             raise ValueError(f"num_objects must be at least 1, got {num_objects}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"unsupported render_mode {render_mode!r}")
+        if not (np.isfinite(capture_clearance) and capture_clearance >= 0):
+            raise ValueError(f"capture_clearance must be >= 0 metres, got {capture_clearance}")
+        if mesh_fit not in MESH_FIT_MODES:
+            raise ValueError(f"unknown mesh_fit {mesh_fit!r}: use one of {MESH_FIT_MODES}")
         # Fail early on a bad name or file; poses (a file read once) fix the number of views.
         trajectory, num_views = prepare_trajectory(
             trajectory, workspace, num_views, trajectory_config
         )
+        if isinstance(trajectory, np.ndarray):
+            trajectory = trajectory.copy()  # the caller's array may change later; ours must not
         self.scene, self.num_objects, self.materials = scene, num_objects, materials
         self.trajectory, self.num_views = trajectory, num_views
         self.robot_kind, self.sensor_depth = robot, sensor_depth
@@ -171,9 +282,11 @@ class ClutterRemovalEnv(gym.Env):
         self.show_robot_in_views = show_robot_in_views
         self.max_consecutive_failures = max_consecutive_failures
         self.render_mode = render_mode
+        self.capture_clearance = float(capture_clearance)
+        self.mesh_fit, self.mesh_fit_size = mesh_fit, mesh_fit_size
         height, width = image_size
         self.intrinsics = CameraIntrinsics.from_hfov(width, height, hfov_deg)
-        self.object_set = _resolve_object_set(object_set)
+        self.object_set = _resolve_object_set(object_set, mesh_fit, mesh_fit_size)
         self._ik = PandaIK() if robot == "panda" else None
 
         v, h, w = num_views, height, width
@@ -195,8 +308,10 @@ class ClutterRemovalEnv(gym.Env):
         self._world: World | None = None
         self._robot: RobotController | None = None
         self._views: ViewRenderer | None = None
-        self._overview: mujoco.Renderer | None = None
+        self._overview: ProcessLocalRenderer | None = None
         self._obs: dict[str, np.ndarray] | None = None
+        self._not_placed: list[dict[str, Any]] = []
+        self._warned_not_placed = False
 
     # -- Gymnasium API ---------------------------------------------------------------------------
 
@@ -205,18 +320,34 @@ class ClutterRemovalEnv(gym.Env):
         t0 = time.perf_counter()
         rng = self.np_random
         for _ in range(10):
-            self._build_scene(rng)
+            not_placed = self._build_scene(rng)
             if self._world.present.any():
                 break
         else:
             raise RuntimeError("could not generate a scene with an object in the workspace")
         world = self._world
         self._counts = {
+            "objects_requested": self.num_objects,
             "objects_at_start": int(world.present.sum()),
             "objects_removed": 0,
+            "objects_lost": 0,
             "attempts": 0,
             "successes": 0,
         }
+        self._not_placed = [
+            {"name": world.objects[i].mesh.name, "reason": why}
+            for i, why in sorted(not_placed.items())
+        ]
+        if self._not_placed and not self._warned_not_placed:
+            self._warned_not_placed = True
+            warnings.warn(
+                f"{self._counts['objects_at_start']} of {self.num_objects} requested objects "
+                f"were placed in this {self.scene} scene (not placed: "
+                + ", ".join(f"{d['name']}: {d['reason']}" for d in self._not_placed)
+                + "); info['objects_at_start'] and info['objects_not_placed'] report it for "
+                "every round, and this environment does not warn again",
+                stacklevel=2,
+            )
         self._consecutive_failures = 0
         t1 = time.perf_counter()
         obs, info = self._capture()
@@ -233,7 +364,7 @@ class ClutterRemovalEnv(gym.Env):
         timing: dict[str, float] = {}
         if no_grasp:
             info["outcome"] = "no_grasp"
-            info.update(self._round_info())
+            info.update(self._round_info(), capture_moved_objects=[])
             info["timing"] = timing
             return _copy_obs(self._obs), 0.0, True, False, info
 
@@ -250,7 +381,7 @@ class ClutterRemovalEnv(gym.Env):
             outcome = execute_grasp(
                 robot,
                 world,
-                pose_from_position_quaternion(grasp_pose[:3], grasp_pose[3:]),
+                pose_matrix(grasp_pose[:3], grasp_pose[3:]),
                 width,
                 self.grasp_config,
             )
@@ -264,7 +395,7 @@ class ClutterRemovalEnv(gym.Env):
         t1 = time.perf_counter()
         self._return_home()
         settle(world, robot.hold_step)
-        world.remove_objects_outside(self.workspace)
+        self._counts["objects_lost"] += len(world.remove_objects_outside(self.workspace))
         timing["settle_s"] = time.perf_counter() - t1
 
         self._consecutive_failures = 0 if success else self._consecutive_failures + 1
@@ -278,8 +409,9 @@ class ClutterRemovalEnv(gym.Env):
             obs, capture_info = self._capture()
             info.update(capture_info)
             timing["capture_s"] = time.perf_counter() - t2
+            terminated = not world.present.any()  # the capture lost the last object
         else:
-            info.update(self._round_info())
+            info.update(self._round_info(), capture_moved_objects=[])
         info["timing"] = timing
         return obs, float(success), terminated, False, info
 
@@ -288,12 +420,13 @@ class ClutterRemovalEnv(gym.Env):
         if self.render_mode != "rgb_array" or self._world is None:
             return None
         if self._overview is None:
-            self._overview = mujoco.Renderer(self._world.model, 480, 640)
+            self._overview = ProcessLocalRenderer(self._world.model, 480, 640)
         options = mujoco.MjvOption()
         options.geomgroup[:] = 0
         options.geomgroup[:3] = 1
-        self._overview.update_scene(self._world.data, OVERVIEW_CAMERA, options)
-        return self._overview.render().copy()
+        overview = self._overview.get()
+        overview.update_scene(self._world.data, OVERVIEW_CAMERA, options)
+        return overview.render().copy()
 
     def close(self) -> None:
         # Let go of the renderers before closing them: a close interrupted part-way (a SIGTERM
@@ -336,7 +469,8 @@ class ClutterRemovalEnv(gym.Env):
 
     # -- internals -------------------------------------------------------------------------------
 
-    def _build_scene(self, rng: np.random.Generator) -> None:
+    def _build_scene(self, rng: np.random.Generator) -> dict[int, str]:
+        """A new world with the round's objects; returns those not in the scene and why."""
         n_set = len(self.object_set)
         picks = rng.choice(n_set, size=self.num_objects, replace=self.num_objects > n_set)
         meshes = [self.object_set[int(i)] for i in picks]
@@ -363,29 +497,36 @@ class ClutterRemovalEnv(gym.Env):
         )
         self._transparent = np.array([o.material.is_transparent for o in world.objects])
         if self.scene == "pile":
-            generate_pile(world, self.workspace, rng, self._robot.hold_step)
-        else:
-            generate_packed(world, self.workspace, rng, self._robot.hold_step)
+            return generate_pile(world, self.workspace, rng, self._robot.hold_step)
+        return generate_packed(world, self.workspace, rng, self._robot.hold_step)
 
     def _capture(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Fly the wrist camera along the trajectory and render each view."""
+        """Plan the whole trajectory (refusing it before anything moves when a view is
+        unreachable or too close to the clutter), fly the wrist camera along it, render each
+        view; then report objects the capture moved and remove those it pushed out."""
         traj: CameraTrajectory = make_trajectory(
             self.trajectory, self.workspace, self.num_views, self.trajectory_config, self.np_random
         )
-        robot = self._robot
+        robot, world = self._robot, self._world
+        plans = robot.plan_camera_views(traj.T_world_cam, self._capture_obstacles())
+        self._refuse_bad_views(traj, plans)
+        on_table = np.flatnonzero(world.present)
+        poses_before = [world.object_pose(i) for i in on_table]
         views: list[RenderedView] = []
         poses = []
-        for k, target in enumerate(traj.T_world_cam):
-            moved = robot.move_camera_to(target)
-            if not moved.ok:
+        for k, plan in enumerate(plans):
+            if not robot.move_to_view(plan).ok:
                 raise TrajectoryUnreachableError(
-                    f"view {k} of trajectory {traj.name!r} (camera at "
-                    f"{np.round(target[:3, 3], 3).tolist()} m) is outside the Panda's reach; "
-                    "bring the views closer to the robot base or use robot='flying'"
+                    f"view {k} of trajectory {traj.name!r} could not be reached", {k: "unreachable"}
                 )
             T = robot.camera_pose()
             poses.append(T)
             views.append(self._render_view(T, self.sensor_depth))
+        moved = self._moved_objects(on_table, poses_before)
+        lost = world.remove_objects_outside(self.workspace)
+        self._counts["objects_lost"] += len(lost)
+        for entry in moved:
+            entry["lost"] = entry["index"] in lost
         obs = {
             "rgb": np.stack([v.rgb for v in views]),
             "cam2world_cv": np.stack(poses),
@@ -399,10 +540,83 @@ class ClutterRemovalEnv(gym.Env):
             "gt_segmentation": np.stack([v.gt_segmentation for v in views]),
             "trajectory": traj.name,
             "view_range_deg": traj.view_range_deg,
-            "target_cam2world_cv": traj.T_world_cam,
+            "target_cam2world_cv": np.array(traj.T_world_cam, dtype=np.float64, copy=True),
+            "capture_moved_objects": moved,
         }
         info.update(self._round_info())
         return obs, info
+
+    def _capture_obstacles(self) -> CaptureObstacles:
+        """The objects on the table and the table top, for `capture_clearance`."""
+        world = self._world
+        m = world.model
+        mujoco.mj_kinematics(m, world.data)  # the poses of the state the last step left
+        can_touch = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        geoms: list[int] = []
+        labels: dict[int, str] = {}
+        boxes = []
+        for i in np.flatnonzero(world.present):
+            label = f"object {i} ({world.objects[i].mesh.name})"
+            ids = np.flatnonzero((world.geom_object_index == i) & can_touch).tolist()
+            geoms += ids
+            labels.update(dict.fromkeys(ids, label))
+            bounds = np.asarray(world.objects[i].mesh.visual.bounds, dtype=float)
+            boxes.append((label, world.object_pose(i), bounds))
+        return CaptureObstacles(
+            clearance=self.capture_clearance,
+            object_geoms=np.array(geoms, dtype=int),
+            geom_labels=labels,
+            object_boxes=boxes,
+            table_geom=m.geom("table").id,
+            table_z=float(self.workspace.lower[2]),
+        )
+
+    def _refuse_bad_views(self, traj: CameraTrajectory, plans: list[ViewPlan]) -> None:
+        problems = {k: p.problem for k, p in enumerate(plans) if p.problem}
+        if not problems:
+            return
+        unreachable = any(p.unreachable for p in plans)
+        hints = []
+        if unreachable:
+            hints.append("bring the views closer to the robot base or use robot='flying'")
+        if any(p.problem and not p.unreachable for p in plans):
+            hints.append(
+                f"keep the views and the arm {self.capture_clearance:g} m clear of the objects "
+                "and the table (capture_clearance)"
+            )
+        views = "; ".join(
+            f"view {k} (camera at {np.round(plans[k].T_world_cam[:3, 3], 3).tolist()} m): {why}"
+            for k, why in problems.items()
+        )
+        error = TrajectoryUnreachableError if unreachable else TrajectoryClearanceError
+        raise error(
+            f"{len(problems)} of {len(plans)} views of trajectory {traj.name!r} cannot be "
+            f"captured, and the robot has not moved: {views}. To fix: {'; '.join(hints)}",
+            problems,
+        )
+
+    def _moved_objects(
+        self, indices: np.ndarray, poses_before: list[np.ndarray]
+    ) -> list[dict[str, Any]]:
+        """The objects whose pose changed by more than `CAPTURE_MOVE_TOLERANCE`."""
+        world = self._world
+        tolerance_m, tolerance_deg = CAPTURE_MOVE_TOLERANCE
+        moved = []
+        for i, before in zip(indices, poses_before, strict=True):
+            after = world.object_pose(int(i))
+            distance = float(np.linalg.norm(after[:3, 3] - before[:3, 3]))
+            cos = (np.trace(before[:3, :3].T @ after[:3, :3]) - 1.0) / 2.0
+            angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+            if distance > tolerance_m or angle > tolerance_deg:
+                moved.append(
+                    {
+                        "index": int(i),
+                        "name": world.objects[int(i)].mesh.name,
+                        "distance_m": distance,
+                        "rotation_deg": angle,
+                    }
+                )
+        return moved
 
     def _render_view(self, T_world_cam: np.ndarray, behind_transparent: bool) -> RenderedView:
         return self._views.render(self._world.data, T_world_cam, behind_transparent)
@@ -425,6 +639,7 @@ class ClutterRemovalEnv(gym.Env):
         world = self._world
         return {
             **self._counts,
+            "objects_not_placed": [dict(d) for d in self._not_placed],
             "objects_remaining": int(world.present.sum()),
             "gt_object_poses": np.stack([world.object_pose(i) for i in range(len(world.objects))]),
             "gt_object_present": world.present.copy(),
@@ -457,11 +672,13 @@ def _copy_obs(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def _resolve_object_set(
     object_set: str | os.PathLike[str] | Sequence[ObjectMesh],
+    mesh_fit: str,
+    mesh_fit_size: float | None,
 ) -> list[ObjectMesh]:
     if isinstance(object_set, str) and object_set in ("train", "test"):
         return procedural_object_set(object_set)
     if isinstance(object_set, (str, os.PathLike)):
-        return load_mesh_folder(Path(object_set))
+        return load_mesh_folder(Path(object_set), target_size=mesh_fit_size, fit=mesh_fit)
     meshes = list(object_set)
     if not meshes or not all(isinstance(m, ObjectMesh) for m in meshes):
         raise ValueError("object_set must be 'train', 'test', a folder, or ObjectMesh instances")

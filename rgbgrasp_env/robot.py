@@ -22,9 +22,9 @@ import mink
 import mujoco
 import numpy as np
 
+from rgbgrasp_env.rotations import mat_to_quat, quat_to_mat
 from rgbgrasp_task.frames import gl_from_cv
 from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
-from rgbgrasp_task.rotations import matrix_from_quaternion, quaternion_from_matrix
 
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
@@ -91,16 +91,14 @@ def panda_spec(with_actuators: bool = True) -> mujoco.MjSpec:
 def add_tool_frames(flange: mujoco.MjsBody, mount: WristCameraMount = WristCameraMount()) -> None:
     """Add the TCP site, the wrist camera and its OpenCV-axes site to the flange body."""
     tcp_pos = np.array([0.0, 0.0, HAND.tcp_z_in_flange])
-    R_flange_tcp = matrix_from_quaternion(_TCP_QUAT_IN_FLANGE)
+    R_flange_tcp = quat_to_mat(_TCP_QUAT_IN_FLANGE)
     flange.add_site(name=TCP_SITE, pos=tcp_pos, quat=_TCP_QUAT_IN_FLANGE, size=[0.005] * 3)
     cam_pos = tcp_pos + R_flange_tcp @ np.asarray(mount.offset_in_tcp)
     # Camera axes (OpenCV) equal the TCP axes; MuJoCo's camera looks down -z, so flip y and z.
     flange.add_site(
         name=CAMERA_SITE, pos=cam_pos, quat=_TCP_QUAT_IN_FLANGE, size=[0.005] * 3, group=5
     )
-    flange.add_camera(
-        name=CAMERA_NAME, pos=cam_pos, quat=quaternion_from_matrix(gl_from_cv(R_flange_tcp))
-    )
+    flange.add_camera(name=CAMERA_NAME, pos=cam_pos, quat=mat_to_quat(gl_from_cv(R_flange_tcp)))
 
 
 @dataclass(frozen=True)

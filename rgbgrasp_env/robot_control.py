@@ -9,11 +9,17 @@ finger pads carries a held object, which needs the solver to see the hand's true
 (a teleported mocap body has none, and drops what it holds). Paths respect the joint
 limits (IK solutions are clipped to them and joint-space interpolation stays inside the box
 they form) and joint speeds; a pose the arm cannot reach is reported, never teleported to.
+
+A capture is planned before the robot moves (`plan_camera_views`): for every view, whether it is
+reachable and whether the robot stays `CaptureObstacles.clearance` away from the clutter and
+the table at the view and along the path to it, so a trajectory that would push objects is
+refused before anything moves (`ViewPlan.problem`).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -30,7 +36,7 @@ from rgbgrasp_env.robot import (
     TCP_SITE,
     PandaIK,
 )
-from rgbgrasp_task.rotations import quaternion_from_matrix
+from rgbgrasp_env.rotations import mat_to_quat
 
 
 def _roll(deg: float) -> np.ndarray:
@@ -64,11 +70,53 @@ class MoveResult:
     """Why a move failed: 'unreachable' (no IK solution within tolerance) or 'contact'."""
 
 
+@dataclass(frozen=True)
+class CaptureObstacles:
+    """What the robot must keep clear of while it captures views (world frame, metres)."""
+
+    clearance: float
+    """Smallest distance allowed between the robot and the obstacles."""
+    object_geoms: np.ndarray
+    """(G,) ids of the collision geoms of the objects on the table."""
+    geom_labels: dict[int, str]
+    """What a message calls the object of each of those geoms."""
+    object_boxes: Sequence[tuple[str, np.ndarray, np.ndarray]]
+    """(label, `T_world_obj` (4, 4), bounds (2, 3) in the object frame) of every object on the
+    table: the camera, which has no geometry in the model, must stay this far from them."""
+    table_geom: int
+    """Id of the table top's geom; the moving robot bodies must stay this far above it."""
+    table_z: float
+    """Height of the table top."""
+
+
+@dataclass(frozen=True)
+class ViewPlan:
+    """How the robot reaches one view of a capture, planned before it moves."""
+
+    T_world_cam: np.ndarray
+    """(4, 4) the camera pose asked for (OpenCV)."""
+    q: np.ndarray | None = None
+    """(7,) arm joints that put the camera there (the full arm; None for the flying hand or
+    when unreachable)."""
+    problem: str = ""
+    """Why the view must not be flown ('' when it may)."""
+    unreachable: bool = False
+    """Whether the problem is that no arm configuration reaches the view."""
+
+
 def pose_from_xpos(pos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = np.asarray(xmat).reshape(3, 3)
     T[:3, 3] = pos
     return T
+
+
+def _ik_error(result) -> float:
+    return result.position_error + result.orientation_error
+
+
+def _mm(metres: float) -> str:
+    return f"{metres * 1e3:.1f} mm"
 
 
 class RobotController(ABC):
@@ -88,6 +136,14 @@ class RobotController(ABC):
         self._finger_bodies = {model.body(prefix + b).id for b in FINGER_BODIES}
         flange = model.body(prefix + FLANGE_BODY).id
         self._hand_bodies = self._finger_bodies | {flange}
+        self._collision_geoms = np.zeros(0, dtype=int)
+        """Geoms of the moving robot bodies that can touch objects (set by the subclasses)."""
+
+    def _set_collision_geoms(self, bodies: Sequence[int]) -> None:
+        m = self.model
+        moving = [b for b in bodies if m.body_weldid[b] != 0]  # not welded to the world
+        can_touch = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        self._collision_geoms = np.flatnonzero(np.isin(m.geom_bodyid, moving) & can_touch)
 
     # -- queries -------------------------------------------------------------------------------
 
@@ -129,6 +185,48 @@ class RobotController(ABC):
                 per_finger[b2].add(b1)
         return list(per_finger.values())
 
+    def clearance_problem(self, obstacles: CaptureObstacles, check_camera: bool = True) -> str:
+        """Why the robot, at the kinematics last computed in `data`, is too close to the
+        obstacles ('' when it is not): a collision geom of a moving robot body within the
+        clearance of an object's collision geometry or of the table top, or (`check_camera`)
+        the camera within it of an object's bounding box or of the table top.
+
+        Distances are exact (`mj_geomDistance`) for the pairs whose bounding spheres come
+        within the clearance; the others are farther apart than that.
+        """
+        m, d, c = self.model, self.data, obstacles.clearance
+        if check_camera:
+            cam = d.site_xpos[self._camera]
+            if cam[2] < obstacles.table_z + c:
+                return f"the camera is {_mm(cam[2] - obstacles.table_z)} above the table top"
+            for label, T, bounds in obstacles.object_boxes:
+                local = T[:3, :3].T @ (cam - T[:3, 3])
+                gap = float(np.linalg.norm(local - np.clip(local, bounds[0], bounds[1])))
+                if gap < c:
+                    where = "inside" if gap == 0 else f"{_mm(gap)} from"
+                    return f"the camera is {where} the bounding box of {label}"
+        robot = self._collision_geoms
+        centre, radius = d.geom_xpos[robot], m.geom_rbound[robot]
+        low = np.flatnonzero(centre[:, 2] - radius < obstacles.table_z + c)
+        pairs = [(int(robot[r]), obstacles.table_geom) for r in low]
+        objects = obstacles.object_geoms
+        if len(objects):
+            gaps = (
+                np.linalg.norm(centre[:, None] - d.geom_xpos[objects][None], axis=-1)
+                - radius[:, None]
+                - m.geom_rbound[objects][None]
+            )
+            pairs += [(int(robot[r]), int(objects[o])) for r, o in np.argwhere(gaps < c)]
+        for g_robot, g_other in pairs:
+            dist = mujoco.mj_geomDistance(m, d, g_robot, g_other, c, None)
+            if dist < c:
+                what = obstacles.geom_labels.get(g_other, "the table top")
+                body = m.body(m.geom_bodyid[g_robot]).name
+                if dist <= 0:
+                    return f"{body} touches {what}"
+                return f"{body} comes {_mm(dist)} from {what}"
+        return ""
+
     # -- gripper -------------------------------------------------------------------------------
 
     def command_gripper(self, width: float) -> None:
@@ -166,6 +264,18 @@ class RobotController(ABC):
         """Move until the wrist camera is at a pose (OpenCV camera-to-world)."""
 
     @abstractmethod
+    def plan_camera_views(
+        self, T_world_cams: np.ndarray, obstacles: CaptureObstacles | None = None
+    ) -> list[ViewPlan]:
+        """Plan the moves to the (V, 4, 4) camera poses, in order, without moving: one
+        `ViewPlan` per view, each naming its problem (unreachable, or too close to the
+        `obstacles` at the view or on the way to it). The simulation is left as it was."""
+
+    @abstractmethod
+    def move_to_view(self, plan: ViewPlan) -> MoveResult:
+        """Carry out one planned view move (the plans in the order they were made)."""
+
+    @abstractmethod
     def move_tcp_to(self, T_world_tcp: np.ndarray) -> MoveResult:
         """Move (through free space) until the TCP is at a pose."""
 
@@ -174,6 +284,10 @@ class RobotController(ABC):
         """Move the TCP along a straight line to a pose, optionally stopping at the first
         contact of the hand with anything."""
 
+
+ARM_REACH_BOUND_M = 1.0
+"""No point of the Panda (hand and fingers included) lies farther than this from a joint axis
+it moves about (its reach is 0.855 m), so a joint step of x rad moves no point more than x m."""
 
 KINEMATIC_ARMATURE = 50.0
 """Reflected inertia (kg m^2 or kg) given to kinematically driven joints."""
@@ -198,6 +312,7 @@ class ArmController(RobotController):
         robot_bodies = [b for b in range(model.nbody) if model.body(b).name.startswith("panda0_")]
         _make_kinematic(model, self._arm_dof, robot_bodies)
         self._robot_bodies = np.array(robot_bodies)
+        self._set_collision_geoms(robot_bodies)
         self.free_space_check_every = 3
         """Path points (physics steps) between collision checks of a free-space move."""
 
@@ -282,6 +397,75 @@ class ArmController(RobotController):
                 return self.move_joints(sol.q)
         return MoveResult(False, "unreachable")
 
+    def plan_camera_views(
+        self, T_world_cams: np.ndarray, obstacles: CaptureObstacles | None = None
+    ) -> list[ViewPlan]:
+        """IK for every view as `move_camera_to` would solve it (the same rolls, each seeded
+        where the arm will stand after the previous move), and the joint path to it checked
+        at its last point and at points close enough that no point of the robot moves more
+        than the clearance between two checks (so no contact falls between them): every
+        `free_space_check_every` physics steps or more often, from the path's largest joint
+        step summed over the joints, times `ARM_REACH_BOUND_M`."""
+        m, d = self.model, self.data
+        start = d.qpos[self._arm_qpos].copy()
+        q = start.copy()
+        plans = []
+        try:
+            for T in np.asarray(T_world_cams, dtype=float):
+                solution, closest = None, None
+                for roll in CAMERA_ROLLS:
+                    trial = self.ik.solve(T @ roll, CAMERA_SITE, q_seed=q)
+                    if trial.success:
+                        solution = trial
+                        break
+                    if closest is None or _ik_error(trial) < _ik_error(closest):
+                        closest = trial
+                if solution is None:
+                    plans.append(
+                        ViewPlan(
+                            T,
+                            problem="outside the Panda's reach: no arm configuration within the "
+                            "joint limits puts the camera there (the closest is "
+                            f"{closest.position_error * 1e3:.0f} mm and "
+                            f"{np.degrees(closest.orientation_error):.0f} degrees off)",
+                            unreachable=True,
+                        )
+                    )
+                    continue
+                path = self._joint_path(q, solution.q)
+                problem = self._path_clearance(q, path, obstacles) if obstacles else ""
+                plans.append(ViewPlan(T, solution.q, problem))
+                q = path[-1]  # exactly where the move leaves the arm
+        finally:
+            d.qpos[self._arm_qpos] = start
+            mujoco.mj_forward(m, d)
+        return plans
+
+    def _path_clearance(
+        self, q_from: np.ndarray, path: np.ndarray, obstacles: CaptureObstacles
+    ) -> str:
+        m, d = self.model, self.data
+        # rad per physics step, summed over the joints: a bound on how far any point turns
+        step = float(np.abs(np.diff(np.vstack([q_from, path]), axis=0)).sum(axis=1).max())
+        every = self.free_space_check_every
+        if step > 0:
+            every = int(np.clip(obstacles.clearance // (step * ARM_REACH_BOUND_M), 1, every))
+        checks = np.unique(np.r_[np.arange(0, len(path), every), len(path) - 1])
+        for k in checks:
+            d.qpos[self._arm_qpos] = path[k]
+            mujoco.mj_kinematics(m, d)
+            at_view = k == len(path) - 1
+            problem = self.clearance_problem(obstacles, check_camera=at_view)
+            if problem:
+                where = "at the view" if at_view else "on the way to the view"
+                return f"{where}, {problem} (capture clearance {_mm(obstacles.clearance)})"
+        return ""
+
+    def move_to_view(self, plan: ViewPlan) -> MoveResult:
+        if plan.q is None:
+            return MoveResult(False, "unreachable")
+        return self.move_joints(plan.q)
+
     def move_tcp_to(self, T_world_tcp: np.ndarray) -> MoveResult:
         sol = self.ik.solve(T_world_tcp, TCP_SITE, q_seed=self.q)
         if not sol.success:
@@ -330,6 +514,7 @@ class FlyingHandController(RobotController):
         _make_kinematic(
             model, np.arange(self._dof, self._dof + 6), [model.body(self.MOUNT).id, *hand_bodies]
         )
+        self._set_collision_geoms([model.body(self.MOUNT).id, *hand_bodies])
         self._home = np.asarray(home)
         # Mount-to-TCP and mount-to-camera transforms are constant: read them once.
         self.place_mount(np.eye(4))
@@ -340,7 +525,7 @@ class FlyingHandController(RobotController):
         """Put the hand's mount at a pose, at rest (the flying hand may jump: it has no arm)."""
         self.data.qpos[self._qpos : self._qpos + 3] = T_world_mount[:3, 3]
         rotation = T_world_mount[:3, :3]
-        self.data.qpos[self._qpos + 3 : self._qpos + 7] = quaternion_from_matrix(rotation)
+        self.data.qpos[self._qpos + 3 : self._qpos + 7] = mat_to_quat(rotation)
         self.data.qvel[self._dof : self._dof + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
@@ -363,6 +548,34 @@ class FlyingHandController(RobotController):
     def move_camera_to(self, T_world_cam: np.ndarray) -> MoveResult:
         self.place_mount(np.asarray(T_world_cam) @ self._T_cam_mount)
         return MoveResult(True)
+
+    def plan_camera_views(
+        self, T_world_cams: np.ndarray, obstacles: CaptureObstacles | None = None
+    ) -> list[ViewPlan]:
+        """Every view is reachable (the hand jumps to it); each is checked at the view only."""
+        m, d = self.model, self.data
+        start = d.qpos[self._qpos : self._qpos + 7].copy()
+        c = obstacles.clearance if obstacles is not None else 0.0
+        plans = []
+        try:
+            for T in np.asarray(T_world_cams, dtype=float):
+                problem = ""
+                if obstacles is not None:
+                    mount = T @ self._T_cam_mount
+                    d.qpos[self._qpos : self._qpos + 3] = mount[:3, 3]
+                    d.qpos[self._qpos + 3 : self._qpos + 7] = mat_to_quat(mount[:3, :3])
+                    mujoco.mj_kinematics(m, d)
+                    problem = self.clearance_problem(obstacles)
+                    if problem:
+                        problem = f"at the view, {problem} (capture clearance {_mm(c)})"
+                plans.append(ViewPlan(T, None, problem))
+        finally:
+            d.qpos[self._qpos : self._qpos + 7] = start
+            mujoco.mj_forward(m, d)
+        return plans
+
+    def move_to_view(self, plan: ViewPlan) -> MoveResult:
+        return self.move_camera_to(plan.T_world_cam)
 
     def move_tcp_to(self, T_world_tcp: np.ndarray) -> MoveResult:
         # As in VGN, the flying hand is put at the pose directly (it has no arm to plan for).

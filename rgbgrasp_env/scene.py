@@ -9,9 +9,12 @@ are objects. Scenes follow the VGN / GraspNeRF protocol:
   removed and the pile settles;
 - packed: objects stand upright at random non-overlapping positions and settle.
 
-In both, objects that end outside the workspace are removed. A removed object is parked far
-below the floor with its contacts off and its weight compensated, so it leaves the simulation
-and every view without recompiling the model.
+In both, objects that end outside the workspace are removed; both say which objects did not
+make it into the scene and why (`NotPlaced`). A removed object is parked far below the floor
+with its contacts off and its weight cancelled by an applied upward force equal to it
+(`data.xfrc_applied`; `model.body_gravcomp` set after compiling does nothing in a model compiled
+without gravity compensation), so it stays where it was parked, out of the simulation and of
+every view, without recompiling the model.
 """
 
 from __future__ import annotations
@@ -35,6 +38,14 @@ PILE_BOX_INNER = 0.22
 PILE_DROP_HEIGHT = 0.20
 """Height above the table objects are dropped from (m)."""
 _PARK_DEPTH = -10.0
+
+NOT_PLACED_NO_ROOM = "no_free_place"
+"""A packed-scene object that found no free spot in its draws."""
+NOT_PLACED_LEFT = "left_workspace"
+"""An object that ended outside the workspace when the new scene settled."""
+NotPlaced = dict[int, str]
+"""Objects of a generated scene that are not in it: index -> `NOT_PLACED_NO_ROOM` or
+`NOT_PLACED_LEFT`."""
 
 
 @dataclass(frozen=True)
@@ -92,18 +103,26 @@ class World:
             out[i] = np.linalg.norm(v[:3]), np.linalg.norm(v[3:])
         return out
 
+    def park_position(self, i: int) -> np.ndarray:
+        """Where object i's body frame is parked while it is out of the scene (below the floor,
+        3 m apart from the other parked objects)."""
+        return np.array([0.0, 3.0 * i, _PARK_DEPTH])
+
     def remove_object(self, i: int) -> None:
-        """Take object i out of the scene: no contacts, no weight, parked below the floor."""
+        """Take object i out of the scene: no contacts, at rest below the floor, its weight
+        cancelled by an applied force so that it stays there."""
         self.present[i] = False
         self._set_object_collisions(i, enabled=False)
-        self.model.body_gravcomp[self.body_ids[i]] = 1.0
-        self.set_object_pose(i, [0.0, 3.0 * i, _PARK_DEPTH], [1.0, 0, 0, 0])
+        body = self.body_ids[i]
+        weight = -self.model.body_mass[body] * self.model.opt.gravity  # (3,) N, upward
+        self.data.xfrc_applied[body] = [*weight, 0.0, 0.0, 0.0]  # at the centre of mass
+        self.set_object_pose(i, self.park_position(i), [1.0, 0, 0, 0])
 
     def restore_object(self, i: int, pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
         """Put a removed object back in the scene at a pose."""
         self.present[i] = True
         self._set_object_collisions(i, enabled=True)
-        self.model.body_gravcomp[self.body_ids[i]] = 0.0
+        self.data.xfrc_applied[self.body_ids[i]] = 0.0
         self.set_object_pose(i, pos, quat_wxyz)
 
     def _set_object_collisions(self, i: int, enabled: bool) -> None:
@@ -348,8 +367,11 @@ def yaw_quaternion(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
-def generate_pile(world: World, workspace: Workspace, rng: np.random.Generator, hold_step) -> None:
-    """Drop every object into the pile box one by one, remove the box, settle."""
+def generate_pile(
+    world: World, workspace: Workspace, rng: np.random.Generator, hold_step
+) -> NotPlaced:
+    """Drop every object into the pile box one by one, remove the box, settle; returns the
+    objects that rolled out of the workspace (removed)."""
     world.set_pile_walls(True)
     cx, cy = workspace.table_center[:2]
     for i, obj in enumerate(world.objects):
@@ -360,13 +382,14 @@ def generate_pile(world: World, workspace: Workspace, rng: np.random.Generator, 
         settle(world, hold_step, SettleConfig(max_time=1.0))
     world.set_pile_walls(False)
     settle(world, hold_step)
-    world.remove_objects_outside(workspace)
+    return dict.fromkeys(world.remove_objects_outside(workspace), NOT_PLACED_LEFT)
 
 
 def generate_packed(
     world: World, workspace: Workspace, rng: np.random.Generator, hold_step, tries: int = 50
-) -> None:
-    """Stand objects upright at random non-overlapping positions, settle.
+) -> NotPlaced:
+    """Stand objects upright at random non-overlapping positions, settle; returns the objects
+    that are not in the scene.
 
     An object that finds no free place in `tries` draws stays out of the scene.
     """
@@ -386,9 +409,10 @@ def generate_packed(
                     i, [xy[0], xy[1], z], yaw_quaternion(rng.uniform(0, 2 * np.pi))
                 )
                 break
+    not_placed = dict.fromkeys(np.flatnonzero(~world.present).tolist(), NOT_PLACED_NO_ROOM)
     mujoco.mj_forward(world.model, world.data)
     settle(world, hold_step)
-    world.remove_objects_outside(workspace)
+    return not_placed | dict.fromkeys(world.remove_objects_outside(workspace), NOT_PLACED_LEFT)
 
 
 def _footprint(mesh: ObjectMesh) -> float:

@@ -34,7 +34,13 @@ from rgbgrasp_env.objects.mesh import (
     MeshLoadError,
     ObjectMesh,
 )
-from rgbgrasp_env.objects.mesh_folder import MESH_SUFFIXES, FitMode, load_mesh_folder
+from rgbgrasp_env.objects.mesh_folder import (
+    DEFAULT_FIT_SIZE_M,
+    MESH_FIT_MODES,
+    MESH_SUFFIXES,
+    FitMode,
+    load_mesh_folder,
+)
 from rgbgrasp_env.objects.procedural import (
     DEFAULT_PER_FAMILY,
     DENSITY_RANGE_KG_M3,
@@ -50,6 +56,7 @@ from rgbgrasp_env.objects.procedural import _revolved as _revolved  # used by th
 __all__ = [
     "COACD_PARAMS",
     "COLLISION_GEOM_GROUP",
+    "DEFAULT_FIT_SIZE_M",
     "DEFAULT_PER_FAMILY",
     "DENSITY_RANGE_KG_M3",
     "FAMILIES",
@@ -57,6 +64,7 @@ __all__ = [
     "GRIPPER_MAX_OPENING_M",
     "MASS_RANGE_KG",
     "MAX_CONVEX_PARTS",
+    "MESH_FIT_MODES",
     "MESH_SUFFIXES",
     "OBJECT_CONDIM",
     "OBJECT_FRICTION",

@@ -2,16 +2,28 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
+import trimesh
 from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.passive_env_checker import data_shares_objects
 
 import rgbgrasp_env  # noqa: F401  (registers the ids)
-from rgbgrasp_task.frames import backproject, look_at
-from rgbgrasp_env.clutter_removal_env import TrajectoryUnreachableError
-from rgbgrasp_task.grasp import grasp_action
+from rgbgrasp_env.clutter_removal_env import (
+    CAPTURE_MOVE_TOLERANCE,
+    ClutterRemovalEnv,
+    TrajectoryClearanceError,
+    TrajectoryUnreachableError,
+)
 from rgbgrasp_env.oracle_grasps import top_down_grasp
+from rgbgrasp_env.robot import ARM_JOINTS, HOME_Q
+from rgbgrasp_task.frames import backproject, look_at
+from rgbgrasp_task.grasp import grasp_action
+from rgbgrasp_task.workspace import Workspace
 
 IDS = ["RGBGrasp/Pile-v0", "RGBGrasp/Packed-v0"]
 SMALL = dict(image_size=(48, 64), num_views=3, num_objects=2)
@@ -217,3 +229,226 @@ def test_record_video_wrapper_writes_a_video(tmp_path):
     env.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+# -- captures never move the clutter (issue 22) -------------------------------------------------
+
+
+def _into_the_pile(workspace: Workspace) -> np.ndarray:
+    """A safe view, then the issue's view: the camera 4 cm above the table, beside the pile."""
+    c = workspace.table_center + [0.0, 0.0, 0.05]
+    return np.stack(
+        [
+            look_at(c + [-0.22, 0.0, 0.40], c),
+            look_at([c[0] - 0.15, c[1] + 0.05, 0.04], c + [0.1, 0.0, -0.03]),
+        ]
+    )
+
+
+def _object_poses(env: gym.Env) -> np.ndarray:
+    world = env.unwrapped.world
+    return np.stack([world.object_pose(i) for i in np.flatnonzero(world.present)])
+
+
+def test_a_view_inside_the_clutter_is_refused_before_the_arm_moves():
+    poses = _into_the_pile(Workspace())
+    safe = make("RGBGrasp/Pile-v0", num_objects=4, trajectory=poses[:1])
+    safe.reset(seed=0)  # the same scene: user poses draw nothing from the generator
+    env = make("RGBGrasp/Pile-v0", num_objects=4, trajectory=poses)
+    with pytest.raises(TrajectoryClearanceError, match="view 1 ") as error:
+        env.reset(seed=0)
+    assert set(error.value.problems) == {1} and "capture clearance" in error.value.problems[1]
+    assert isinstance(error.value, TrajectoryUnreachableError)  # caught where those are
+    # Nothing moved: the objects lie as the scene left them and the arm is at its ready pose.
+    np.testing.assert_array_equal(_object_poses(env), _object_poses(safe))
+    data = env.unwrapped.world.data
+    arm = [env.unwrapped.world.model.joint(j).qposadr[0] for j in ARM_JOINTS]
+    np.testing.assert_array_equal(data.qpos[arm], HOME_Q)
+
+
+def test_objects_a_capture_moves_are_reported(monkeypatch):
+    # With the clearance check switched off, the arm ploughs through the pile on its way to the
+    # low view; the capture says which objects moved, and by how much.
+    monkeypatch.setattr(ClutterRemovalEnv, "_capture_obstacles", lambda self: None)
+    env = make("RGBGrasp/Pile-v0", num_objects=4, trajectory=_into_the_pile(Workspace()))
+    _, info = env.reset(seed=0)
+    moved = info["capture_moved_objects"]
+    assert moved, "the arm swept the pile, so objects moved"
+    tolerance_m, tolerance_deg = CAPTURE_MOVE_TOLERANCE
+    for entry in moved:
+        assert entry["name"] == info["object_names"][entry["index"]]
+        assert entry["distance_m"] > tolerance_m or entry["rotation_deg"] > tolerance_deg
+
+
+def test_built_in_captures_move_nothing():
+    for trajectory in ("approach", "circular-360"):
+        env = make("RGBGrasp/Pile-v0", num_objects=4, num_views=4, trajectory=trajectory)
+        _, info = env.reset(seed=1)
+        assert info["capture_moved_objects"] == []
+
+
+def test_every_unreachable_view_is_named():
+    ws = Workspace()
+    centre = ws.table_center + [0.0, 0.0, 0.05]
+    poses = np.stack(
+        [
+            look_at([2.0, 0.0, 0.5], [2.5, 0.0, 0.0]),
+            look_at(centre + [-0.22, 0.0, 0.40], centre),
+            look_at([0.0, 2.0, 0.5], [0.0, 2.5, 0.0]),
+        ]
+    )
+    env = make(trajectory=poses)
+    with pytest.raises(TrajectoryUnreachableError) as error:
+        env.reset(seed=0)
+    assert set(error.value.problems) == {0, 2}
+    message = str(error.value)
+    assert "view 0 " in message and "view 2 " in message and "view 1 " not in message
+    assert message.count("outside the Panda's reach") == 2
+
+
+def _invalid_action() -> dict:
+    """A grasp the env refuses without moving the robot (a failed attempt)."""
+    centre = Workspace().center
+    return _grasp_action(centre, quat=(0.5, 0.5, 0.0, 0.0))
+
+
+def _counts_add_up(info: dict) -> bool:
+    return info["objects_at_start"] == (
+        info["objects_removed"] + info["objects_lost"] + info["objects_remaining"]
+    )
+
+
+def test_an_object_pushed_out_during_a_capture_is_lost(monkeypatch):
+    env = make(robot="flying", num_objects=2)
+    _, start = env.reset(seed=0)
+    assert start["objects_lost"] == 0 and _counts_add_up(start)
+    unwrapped = env.unwrapped
+    world = unwrapped.world
+    i = int(np.flatnonzero(world.present)[0])
+    move = unwrapped._robot.move_to_view
+
+    def push_out_then_move(plan):  # stands for an arm that shoved object i off the workspace
+        world.set_object_pose(i, [0.45, 0.45, 0.0], [1.0, 0.0, 0.0, 0.0])
+        mujoco.mj_forward(world.model, world.data)
+        return move(plan)
+
+    monkeypatch.setattr(unwrapped._robot, "move_to_view", push_out_then_move)
+    _, _, terminated, _, info = env.step(_invalid_action())
+    assert not terminated
+    assert [e["index"] for e in info["capture_moved_objects"]] == [i]
+    assert info["capture_moved_objects"][0]["lost"]
+    assert info["objects_lost"] == 1 and info["objects_removed"] == 0
+    assert info["objects_remaining"] == start["objects_at_start"] - 1
+    assert not info["gt_object_present"][i] and _counts_add_up(info)
+
+
+def test_an_object_that_leaves_the_workspace_between_steps_is_lost():
+    env = make(robot="flying", num_objects=2)
+    _, start = env.reset(seed=0)
+    world = env.unwrapped.world
+    i = int(np.flatnonzero(world.present)[0])
+    world.set_object_pose(i, [0.45, 0.45, 0.0], [1.0, 0.0, 0.0, 0.0])  # on the table, outside
+    _, reward, _, _, info = env.step(_invalid_action())
+    assert reward == 0 and info["objects_lost"] == 1 and info["objects_removed"] == 0
+    assert info["objects_remaining"] == start["objects_at_start"] - 1 and _counts_add_up(info)
+
+
+# -- info holds fresh arrays (issue 22) ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("source", ["user_array", "stored_trajectory"])
+def test_info_arrays_are_fresh_copies(source, monkeypatch):
+    import rgbgrasp_env.clutter_removal_env as env_module
+    from rgbgrasp_env.trajectories import CameraTrajectory
+
+    centre = Workspace().table_center + [0.0, 0.0, 0.05]
+    poses = np.stack(
+        [look_at(centre + [0.22 * np.cos(a), 0.22 * np.sin(a), 0.45], centre) for a in (2.5, 3.5)]
+    )
+    original = poses.copy()
+    if source == "stored_trajectory":  # a trajectory source that hands out the same arrays
+        stored = CameraTrajectory("stored", poses, 57.3)
+        monkeypatch.setattr(env_module, "make_trajectory", lambda *args: stored)
+    env = make(robot="flying", trajectory=poses)
+    obs, info = env.reset(seed=0)
+    target = info["target_cam2world_cv"]
+    assert not np.shares_memory(target, poses)
+    target[:, :3, 3] += 1.0  # editing what the env returned must not move the camera later
+    obs2, _, terminated, _, info2 = env.step(_invalid_action())
+    assert not terminated
+    np.testing.assert_array_equal(info2["target_cam2world_cv"], original)
+    np.testing.assert_allclose(obs2["cam2world_cv"][:, :3, 3], original[:, :3, 3], atol=1e-9)
+    assert not data_shares_objects(info, info2) and not data_shares_objects(obs, obs2)
+    obs3, info3 = env.reset(seed=0)
+    assert not data_shares_objects(info2, info3) and not data_shares_objects(obs2, obs3)
+
+
+# -- actions (issue 22) ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("flag", [2, 0.5, -1])
+def test_no_grasp_other_than_0_or_1_is_refused(flag):
+    env = make(robot="flying")
+    env.reset(seed=0)
+    action = _grasp_action(Workspace().center)
+    action["no_grasp"] = flag
+    with pytest.raises(ValueError, match="no_grasp"):
+        env.step(action)
+
+
+# -- user meshes and the objects a scene holds (issue 22) ----------------------------------------
+
+
+def _thin_and_flat_meshes(folder) -> None:
+    """Files in metres: a standing domino, a lying plank, a flat tile, a slab, a short bar."""
+    for name, extents in {
+        "domino": (0.02, 0.005, 0.04),
+        "plank": (0.10, 0.02, 0.01),
+        "tile": (0.06, 0.04, 0.006),
+        "slab": (0.05, 0.012, 0.03),
+        "bar": (0.07, 0.015, 0.015),
+    }.items():
+        trimesh.creation.box(extents).export(folder / f"{name}.stl")
+
+
+def test_mesh_fit_modes(tmp_path):
+    _thin_and_flat_meshes(tmp_path)
+    sizes = {}
+    for fit in ("longest", "narrow", "metres"):
+        env = ClutterRemovalEnv(object_set=str(tmp_path), mesh_fit=fit, **SMALL)
+        sizes[fit] = {m.name: m.extents for m in env.object_set}
+    domino = "user_domino"
+    np.testing.assert_allclose(sizes["metres"][domino], [0.02, 0.005, 0.04], atol=1e-9)
+    np.testing.assert_allclose(sizes["narrow"][domino], [0.2, 0.05, 0.4], atol=1e-9)  # the bug
+    np.testing.assert_allclose(sizes["longest"][domino], [0.0325, 0.008125, 0.065], atol=1e-9)
+    assert all(ext.max() == pytest.approx(0.065) for ext in sizes["longest"].values())
+    default = ClutterRemovalEnv(object_set=str(tmp_path), **SMALL)
+    assert default.mesh_fit == "longest"
+    assert {m.name: tuple(m.extents) for m in default.object_set} == {
+        k: tuple(v) for k, v in sizes["longest"].items()
+    }
+    with pytest.raises(ValueError, match="mesh_fit"):
+        ClutterRemovalEnv(object_set=str(tmp_path), mesh_fit="inches", **SMALL)
+
+
+def test_fewer_objects_than_asked_are_reported_and_warned_once(tmp_path):
+    _thin_and_flat_meshes(tmp_path)
+    kwargs = {**SMALL, "num_objects": 5, "robot": "flying", "object_set": str(tmp_path)}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fits = make("RGBGrasp/Packed-v0", **kwargs)  # mesh_fit="longest"
+        _, info = fits.reset(seed=0)
+    assert info["objects_requested"] == 5 and info["objects_at_start"] == 5
+    assert info["objects_not_placed"] == [] and not caught
+    narrow = make("RGBGrasp/Packed-v0", mesh_fit="narrow", **kwargs)
+    with pytest.warns(UserWarning, match=r"of 5 requested objects were placed"):
+        _, info = narrow.reset(seed=0)
+    assert info["objects_requested"] == 5 and info["objects_at_start"] < 5
+    assert len(info["objects_not_placed"]) == 5 - info["objects_at_start"]
+    assert {e["reason"] for e in info["objects_not_placed"]} <= {"no_free_place", "left_workspace"}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for seed in (1, 2):
+            _, info = narrow.reset(seed=seed)
+            assert info["objects_at_start"] < 5
+    assert not caught, "warned once per environment"

@@ -22,6 +22,7 @@ from rgbgrasp_env import objects as objects_module  # noqa: E402
 from rgbgrasp_env.materials import sample_material  # noqa: E402
 from rgbgrasp_env.objects import (  # noqa: E402
     COLLISION_GEOM_GROUP,
+    DEFAULT_FIT_SIZE_M,
     DEFAULT_PER_FAMILY,
     FAMILIES,
     GRIPPER_MAX_OPENING_M,
@@ -250,6 +251,22 @@ def test_load_mesh_folder_rescales_recentres_and_decomposes(tmp_path):
     longest = load_mesh_folder(tmp_path, target_size=0.08, fit="longest")
     assert longest[0].extents.max() == pytest.approx(0.08)
     assert longest[1].extents.max() == pytest.approx(0.08)
+
+
+def test_load_mesh_folder_fits(tmp_path):
+    """The default fit is "longest" at 6.5 cm; "metres" keeps the file's size."""
+    trimesh.creation.box(extents=[0.02, 0.005, 0.04]).export(tmp_path / "domino.stl")
+    (default,) = load_mesh_folder(tmp_path)
+    np.testing.assert_allclose(default.extents, [0.0325, 0.008125, 0.065], atol=1e-9)
+    assert DEFAULT_FIT_SIZE_M["longest"] == 0.065
+    (kept,) = load_mesh_folder(tmp_path, fit="metres")
+    np.testing.assert_allclose(kept.extents, [0.02, 0.005, 0.04], atol=1e-9)
+    (narrow,) = load_mesh_folder(tmp_path, fit="narrow")
+    np.testing.assert_allclose(narrow.extents, [0.2, 0.05, 0.4], atol=1e-9)
+    with pytest.raises(ValueError, match="no target_size"):
+        load_mesh_folder(tmp_path, fit="metres", target_size=0.1)
+    with pytest.raises(ValueError, match="unknown fit"):
+        load_mesh_folder(tmp_path, fit="inches")
 
 
 @pytest.mark.parametrize(
