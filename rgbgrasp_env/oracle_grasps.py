@@ -55,9 +55,7 @@ def top_down_grasp(
     points = object_surface_points(world, i, config.surface_samples)
     top = float(points[:, 2].max())
     table_top_z = 0.0  # the world frame's convention
-    tcp_z = max(
-        top - config.grasp_depth, table_top_z + HAND.tip_z + config.table_clearance
-    )
+    tcp_z = max(top - config.grasp_depth, table_top_z + HAND.tip_z + config.table_clearance)
     # Only what lies between the fingertips' and palm's heights matters for the width.
     band_z = points[(points[:, 2] > tcp_z - HAND.tip_z) & (points[:, 2] < top + 0.001)]
     centre_xy = 0.5 * (band_z[:, :2].min(0) + band_z[:, :2].max(0))

@@ -1,0 +1,34 @@
+"""Where two runs of the same rounds part: the first differing attempt and its stage."""
+
+from __future__ import annotations
+
+from rgbgrasp_env.protocol.compare import compare_rounds, first_difference
+
+
+def _line(round_index: int, attempt: int, **fields) -> dict:
+    line = {
+        "method": "m", "scene": "pile", "materials": "mixed", "trajectory": "approach",
+        "round": round_index, "seed": round_index, "attempt": attempt, "grasp_pose": [0.4] * 7,
+        "width": 0.05, "score": 0.9, "num_points": 100, "num_grasps": 3, "outcome": "success",
+        "failure_reason": "", "grasped_object": "box", "depth_rmse_m": 0.01,
+        "timing": {"detect_s": 1.0},
+    }  # fmt: skip
+    return {**line, **fields}
+
+
+def test_times_do_not_count_and_the_earliest_stage_names_the_difference():
+    assert first_difference(_line(0, 0), _line(0, 0, timing={"detect_s": 9.0})) is None
+    assert first_difference(_line(0, 0), _line(0, 0, outcome="failure")) == "outcome"
+    assert first_difference(_line(0, 0), _line(0, 0, score=0.1, outcome="failure")) == "grasp"
+    changed = _line(0, 0, num_points=99, depth_rmse_m=0.02)
+    assert first_difference(_line(0, 0), changed) == "observation"
+
+
+def test_rounds_are_compared_attempt_by_attempt():
+    reference = [_line(0, 0), _line(0, 1), _line(1, 0), _line(1, 1), _line(2, 0)]
+    rerun = [_line(0, 0), _line(0, 1), _line(1, 0), _line(1, 1, num_points=7), _line(3, 0)]
+    rows = compare_rounds(reference, rerun)
+    assert [(r["round"], r["identical"]) for r in rows] == [(0, True), (1, False)]
+    assert (rows[1]["first_different_attempt"], rows[1]["first_different_stage"]) == (1, "cloud")
+    shorter = compare_rounds([_line(0, 0), _line(0, 1)], [_line(0, 0)])
+    assert shorter[0]["first_different_attempt"] == 1 and not shorter[0]["identical"]
