@@ -20,6 +20,7 @@ import hashlib
 import math
 import os
 import platform
+import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -101,12 +102,21 @@ def load_kernel() -> ModuleType | None:
         flags = ["-O3", "-fopenmp", "-ffast-math", "-fno-finite-math-only"]
         if platform.machine() in ("x86_64", "AMD64"):
             flags.append("-march=native")
+        build_dir = _cache_dir()
+        if not any(build_dir.glob("rgbgrasp_hashgrid*.so")):
+            # The only long silence of a first run: say what it is, once per machine.
+            print(
+                f"rgbgrasp.nerf: building the C++ hash-grid kernel in {build_dir} (once per "
+                "machine, about a minute)...",
+                file=sys.stderr,
+                flush=True,
+            )
         return cpp_extension.load(
             name="rgbgrasp_hashgrid",
             sources=[str(_KERNEL_SOURCE)],
             extra_cflags=flags,
             extra_ldflags=["-fopenmp"],
-            build_directory=str(_cache_dir()),
+            build_directory=str(build_dir),
             verbose=False,
         )
     except Exception as exc:  # noqa: BLE001 - any build failure means: use the fallback

@@ -1,6 +1,9 @@
 """The run directory: its config, its crash-safe logs, and recovery after an interruption.
 
-A round counts only once its line is in `rounds.jsonl`; its attempt lines reach the disk
+Each session that opens it (a start, every resume) appends what shaped its results to
+`sessions.jsonl` (`session_record`: the package versions, the OpenGL backend, the machine), so
+that a rerun that does not match can be traced to its install. A round counts only once its
+line is in `rounds.jsonl`; its attempt lines reach the disk
 before that line. After a crash, `recover_run_dir` keeps the committed rounds and drops the
 attempt lines of a round that was cut off (it is rerun from its start), so a resumed run loses
 and repeats nothing.
@@ -8,12 +11,42 @@ and repeats nothing.
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
+import platform
+import sys
+from importlib import metadata
 from pathlib import Path
 
 from rgbgrasp_env.protocol.config import ProtocolConfig, config_to_json, same_config
-from rgbgrasp_env.protocol.records import read_jsonl, rewrite_jsonl, round_key
+from rgbgrasp_env.protocol.records import machine_description, read_jsonl, rewrite_jsonl, round_key
+
+RESULT_SHAPING_PACKAGES = (
+    "mujoco", "numpy", "scipy", "torch", "gymnasium", "gymnasium-robotics", "trimesh", "coacd",
+    "mink", "opencv-python-headless", "rgbgrasp",
+)  # fmt: skip
+"""The installed packages whose versions decide a round's records (physics, rendering, the
+agent's arithmetic); a run directory records them for every session."""
+
+
+def session_record() -> dict:
+    """What this process would shape results with: package versions, Python, the OpenGL
+    backend (`MUJOCO_GL`), the machine, and the date."""
+    versions = {}
+    for name in RESULT_SHAPING_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "python": platform.python_version(),
+        "packages": versions,
+        "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        "machine": machine_description(),
+        "argv": sys.argv,
+    }
 
 
 class AnotherConfigError(ValueError):
@@ -33,6 +66,8 @@ def open_run_dir(config: ProtocolConfig, run_dir: Path) -> list[dict]:
             )
     else:
         path.write_text(json.dumps(config_to_json(config), indent=2) + "\n")
+    with open(run_dir / "sessions.jsonl", "a") as f:
+        f.write(json.dumps(session_record()) + "\n")
     return recover_run_dir(run_dir)
 
 

@@ -32,3 +32,18 @@ def test_rounds_are_compared_attempt_by_attempt():
     assert (rows[1]["first_different_attempt"], rows[1]["first_different_stage"]) == (1, "cloud")
     shorter = compare_rounds([_line(0, 0), _line(0, 1)], [_line(0, 0)])
     assert shorter[0]["first_different_attempt"] == 1 and not shorter[0]["identical"]
+
+
+def test_every_session_of_a_run_directory_records_its_install(tmp_path):
+    import json
+
+    from rgbgrasp_env.protocol.config import ProtocolConfig, method_spec
+    from rgbgrasp_env.protocol.run_dir import open_run_dir
+
+    config = ProtocolConfig(policies=(method_spec("gt-depth"),), rounds=1)
+    open_run_dir(config, tmp_path)
+    open_run_dir(config, tmp_path)  # a resume
+    sessions = [json.loads(x) for x in (tmp_path / "sessions.jsonl").read_text().splitlines()]
+    assert len(sessions) == 2
+    assert sessions[0]["packages"]["mujoco"] and sessions[0]["packages"]["numpy"]
+    assert "machine" in sessions[0] and "mujoco_gl" in sessions[0]

@@ -30,7 +30,9 @@ from rgbgrasp_env.protocol.run_dir import AnotherConfigError, open_run_dir
 from rgbgrasp_env.trajectories import TrajectoryConfig, circular_trajectory
 from rgbgrasp_task.workspace import Workspace
 
-COMMITTED_RUNS = sorted((Path(__file__).parents[2] / "benchmarks/results/runs").iterdir())
+COMMITTED_RUNS = sorted(
+    p.parent for p in (Path(__file__).parents[2] / "benchmarks/results/runs").glob("**/config.json")
+)
 
 
 def test_the_protocol_imports_no_agent_code():
@@ -51,12 +53,15 @@ def test_a_committed_run_loads_in_the_old_format_and_resumes_with_nothing_to_do(
 ):
     config = load_config(run_dir)
     old = json.loads((run_dir / "config.json").read_text())
-    assert config.policy_names == tuple(old["methods"])
     assert all(p.factory == METHOD_POLICY_FACTORY for p in config.policies)
-    assert config.policies[0].options == {"method": old["methods"][0]}  # no NeRF steps set
-    assert (config.trajectories, config.rounds) == (tuple(old["trajectories"]), old["rounds"])
+    if "methods" in old:  # written before policies were specs
+        assert config.policy_names == tuple(old["methods"])
+        assert config.policies[0].options["method"] == old["methods"][0]
+        assert (config.trajectories, config.rounds) == (tuple(old["trajectories"]), old["rounds"])
     copy = tmp_path / run_dir.name
-    shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("*.png", "summary*"))
+    shutil.copytree(
+        run_dir, copy, ignore=shutil.ignore_patterns("*.png", "summary*", "sessions.jsonl")
+    )
     committed = open_run_dir(config, copy)  # not "another config"
     assert rounds_to_run(config, {round_key(r) for r in committed}) == []
     assert run_benchmark(config, copy) == 0

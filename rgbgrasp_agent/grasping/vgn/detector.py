@@ -66,6 +66,11 @@ class VGNConfig:
     """Narrowest predicted width kept, voxels (1.33 x 7.5 mm = 1 cm)."""
     max_width_voxels: float = 9.33
     """Widest predicted width kept, voxels (9.33 x 7.5 mm = 7 cm)."""
+    open_fully: bool = True
+    """VGN's simulator executes every grasp with the gripper fully open and closes it on the
+    object (`simulation.py`, `execute_grasp`): its predicted width is a training label, not the
+    opening. True returns `hand.max_width` as the grasp's width, as VGN executes it; False the
+    predicted width. The prediction is kept in `info["predicted_width"]` either way."""
     nms_size: int = 4
     """Edge of the cubic neighbourhood of the non-maximum suppression, voxels."""
     finger_depth: float = 0.05
@@ -130,6 +135,7 @@ def grasp_from_voxel(
     volume: VoxelVolume,
     hand: HandGeometry,
     finger_depth: float = 0.05,
+    open_fully: bool = False,
 ) -> Grasp:
     """The `Grasp` (TCP frame, world, metres) of VGN's grasp at voxel `index`.
 
@@ -137,7 +143,8 @@ def grasp_from_voxel(
     were rounded to that lattice), with rotation `quaternion_xyzw` (scalar last) whose z is the
     approach and y the closing axis, and fingertips `finger_depth` ahead along z. Our TCP takes
     the same axes and sits `hand.tip_z` behind the same fingertips. The width is
-    `width_voxels * voxel_size`, capped at `hand.max_width`.
+    `width_voxels * voxel_size`, capped at `hand.max_width`, or the hand's whole opening with
+    `open_fully` (as VGN executes its grasps).
     """
     x, y, z, w = np.asarray(quaternion_xyzw, dtype=float)
     rotation = matrix_from_quaternion(np.array([w, x, y, z]))
@@ -146,8 +153,13 @@ def grasp_from_voxel(
     pose = np.eye(4)
     pose[:3, :3] = rotation
     pose[:3, 3] = position
-    width = min(float(width_voxels) * volume.voxel_size, hand.max_width)
-    info = {"voxel": tuple(int(i) for i in index), "width_voxels": float(width_voxels)}
+    predicted = min(float(width_voxels) * volume.voxel_size, hand.max_width)
+    width = hand.max_width if open_fully else predicted
+    info = {
+        "voxel": tuple(int(i) for i in index),
+        "width_voxels": float(width_voxels),
+        "predicted_width": predicted,
+    }
     return Grasp(pose, width, float(score), info=info)
 
 
@@ -251,6 +263,7 @@ class VGNDetector:
                 volume,
                 scene.hand,
                 cfg.finger_depth,
+                cfg.open_fully,
             )
             for n in order
         ]

@@ -262,7 +262,12 @@ def test_forced_output_gives_the_grasp_at_the_expected_pose(hand):
     # Our fingertips land where VGN's would, 5 cm ahead of its grasp origin.
     tips = g.T_world_tcp[:3, 3] + hand.tip_z * g.T_world_tcp[:3, 2]
     np.testing.assert_allclose(tips, vgn_position + 0.05 * approach)
-    assert g.width == pytest.approx(5.0 * VOXEL)
+    # Executed fully open, as VGN's simulator executes; the prediction is kept.
+    assert g.width == hand.max_width and g.info["predicted_width"] == pytest.approx(5.0 * VOXEL)
+    narrow = VGNDetector(
+        network=FixedOutput(quality, rotation, width), quality_threshold=0.5, open_fully=False
+    )
+    assert narrow.detect(plane_scene(hand))[0].width == pytest.approx(5.0 * VOXEL)
     assert 0.5 < g.score <= 1.0
 
 
@@ -283,11 +288,12 @@ def test_forced_output_is_filtered_as_vgn_does():
     assert run(10.0) == [] and run(1.0) == []  # widths outside [1.33, 9.33] voxels
     assert run(5.0, peak_k=12) == []  # behind the surface (k < 17): masked out
     assert run(5.0, quality_threshold=0.95) == []  # the smoothed peak is 0.854
-    assert run(9.0)[0].width == pytest.approx(9.0 * VOXEL)
+    assert run(9.0, open_fully=False)[0].width == pytest.approx(9.0 * VOXEL)
     # Widths above the hand's opening are capped at it.
     narrow_hand = plane_scene(HandGeometry(max_width=0.05))
     net = FixedOutput(quality, rotation, np.full((40, 40, 40), 9.0))
-    assert VGNDetector(network=net, quality_threshold=0.5).detect(narrow_hand)[0].width == 0.05
+    capped = VGNDetector(network=net, quality_threshold=0.5, open_fully=False)
+    assert capped.detect(narrow_hand)[0].width == 0.05
 
 
 # --- checkpoints -------------------------------------------------------------------------------
