@@ -260,6 +260,11 @@ def parse_args(
         prog="python -m benchmarks.clutter_removal",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=(
+            "A bare run plays the default methods (rgbgrasp rgbd-single rgbd-fused gt-depth)\n"
+            "on pile and packed, diffuse and mixed, the approach trajectory, 20 rounds per\n"
+            "cell: 320 rounds, many hours on a CPU. Try --materials mixed --rounds 2 first."
+        ),
     )
     pols = parser.add_argument_group("policies")
     pols.add_argument(
@@ -349,7 +354,12 @@ def parse_args(
         default="local",
         help="local processes, or Ray tasks on the cluster ray.init() finds (RAY_ADDRESS)",
     )
-    run.add_argument("--out", type=Path, default=None, help="run directory (default: new)")
+    run.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="run directory (default: a new runs/clutter_removal/<policies>_<robot>_<time>)",
+    )
     run.add_argument("--resume", type=Path, default=None, help="continue this run directory")
     run.add_argument("--max-rounds", type=int, default=None, help="stop after this many")
     args = parser.parse_args(argv)

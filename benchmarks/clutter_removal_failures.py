@@ -68,7 +68,9 @@ NOTES = (
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("run_dirs", type=Path, nargs="+")
     parser.add_argument("--methods", nargs="+", help="only these methods (default: all)")
     parser.add_argument("--all-rounds", action="store_true", help="not only the common scenes")

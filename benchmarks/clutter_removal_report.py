@@ -68,7 +68,9 @@ def published_command(argv: Sequence[str], name: str) -> str:
 def main(argv: Sequence[str] | None = None) -> None:
     import sys
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("run_dirs", nargs="+", type=Path, help="run directories to pool")
     where = parser.add_mutually_exclusive_group()
     where.add_argument(

@@ -196,7 +196,9 @@ def replay_logged(run_dir: Path, key: tuple, out: Path) -> tuple[list[dict], lis
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--replay", type=Path, help="a benchmark run directory")
     parser.add_argument("--method", default="gt-depth", help="a built-in method (or the run's)")
     parser.add_argument("--policy", metavar="MODULE:ATTR", help="your policy factory (live)")

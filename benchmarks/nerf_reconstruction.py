@@ -45,6 +45,7 @@ from rgbgrasp_agent.reconstruction.nerf import (
 )
 from rgbgrasp_task.depth_metrics import chamfer, workspace_pixels
 from rgbgrasp_task.frames import backproject
+from rgbgrasp_task.options import parse_options, replace_nested
 from rgbgrasp_task.point_cloud import PointCloudConfig, crop, voxel_downsample
 from rgbgrasp_task.workspace import Workspace
 
@@ -192,8 +193,14 @@ def main() -> None:
         help="camera speed along the trajectory (m/s): views arrive one at a time and training "
         "runs while the arm moves (the paper's incremental setting); 0: all views at once",
     )
-    ap.add_argument("--rank-weight", type=float, default=None, help="override the rank weight")
-    ap.add_argument("--rank-gap", type=float, default=None, help="override rank_min_prior_gap")
+    ap.add_argument(
+        "--nerf",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a NerfConfig field by dotted key, applied to every preset (repeatable), e.g. "
+        "loss.rank_weight=0.05 or trainer.lr=0.01",
+    )
     ap.add_argument(
         "--prior",
         choices=["learned", "stand-in"],
@@ -210,6 +217,12 @@ def main() -> None:
     args = ap.parse_args()
     if args.prior_weights is not None and args.prior != "learned":
         ap.error("--prior-weights is the learned prior's; drop it with --prior stand-in")
+    try:
+        overrides = parse_options(args.nerf)
+        for name in args.presets.split(","):
+            replace_nested(preset(name), overrides)
+    except ValueError as error:
+        ap.error(f"--nerf: {error}")
     torch.set_num_threads(args.threads)
     learned, prior_label = None, args.prior
     if args.prior == "learned":
@@ -240,15 +253,7 @@ def main() -> None:
                         cfg = dataclasses.replace(
                             cfg, trainer=dataclasses.replace(cfg.trainer, time_budget_s=args.budget)
                         )
-                        if cfg.loss.rank_weight > 0:
-                            over = {}
-                            if args.rank_weight is not None:
-                                over["rank_weight"] = args.rank_weight
-                            if args.rank_gap is not None:
-                                over["rank_min_prior_gap"] = args.rank_gap
-                            cfg = dataclasses.replace(
-                                cfg, loss=dataclasses.replace(cfg.loss, **over)
-                            )
+                        cfg = replace_nested(cfg, overrides)
                         box = Box.around(ws, cfg.box_margin_m, cfg.box_below_m)
                         prior = None
                         if cfg.loss.rank_weight > 0 and args.prior == "learned":

@@ -7,17 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
-RUNS=benchmarks/results/runs
-WORKERS="${WORKERS:-2}"
-
-run() {  # run <dir> <benchmark arguments...>: start the run, or resume it if it exists
-  local dir="$RUNS/$1"; shift
-  if [ -f "$dir/config.json" ]; then
-    python -m benchmarks.clutter_removal --resume "$dir" --workers "$WORKERS"
-  else
-    python -m benchmarks.clutter_removal "$@" --out "$dir" --workers "$WORKERS"
-  fi
-}
+. benchmarks/run_or_resume.sh
 
 # Table III-IV shape: every method on the approach trajectory, pile and packed, diffuse and mixed.
 run approach_rgbd --methods rgbd-single rgbd-fused gt-depth \

@@ -8,18 +8,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 : "${VGN_CHECKPOINT:?set VGN_CHECKPOINT to the path of vgn_conv.pth}"
-RUNS=benchmarks/results/runs
-WORKERS="${WORKERS:-2}"
+. benchmarks/run_or_resume.sh
 CELLS=(--methods gt-depth rgbd-fused --scenes pile packed --materials mixed --rounds 10)
-
-run() {  # run <dir> <benchmark arguments...>: start the run, or resume it if it exists
-  local dir="$RUNS/$1"; shift
-  if [ -f "$dir/config.json" ]; then
-    python -m benchmarks.clutter_removal --resume "$dir" --workers "$WORKERS"
-  else
-    python -m benchmarks.clutter_removal "$@" --out "$dir" --workers "$WORKERS"
-  fi
-}
 
 run detector_antipodal "${CELLS[@]}"
 run detector_vgn "${CELLS[@]}" --detector vgn --detector-option "checkpoint=$VGN_CHECKPOINT"
