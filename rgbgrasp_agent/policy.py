@@ -248,10 +248,6 @@ class GraspingAgent:
             scene=scene,
         )
 
-    def plan(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:
-        """Alias of `decide`."""
-        return self.decide(obs, info)
-
     def act(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> dict:
         """The environment action for `obs` (see `Decision.action`)."""
         return self.decide(obs, info).action
@@ -316,7 +312,7 @@ class VectorAgents:
             sub_info = None
             if info is not None and agent.uses_ground_truth:
                 sub_info = _sub_environment(info, i)
-            self.last_plans[i] = agent.plan(_sub_environment(obs, i), sub_info)
+            self.last_plans[i] = agent.decide(_sub_environment(obs, i), sub_info)
             actions.append(self.last_plans[i].action)
         return {
             "grasp_pose": np.stack([np.asarray(a["grasp_pose"], float) for a in actions]),

@@ -53,7 +53,8 @@ class Step:
     """One decision of a round and how its execution ended."""
 
     decision: Decision
-    """What the policy decided (without its `depth_maps`, which may hold a whole model)."""
+    """What the policy decided: the record fields only (`Decision`, no `depth_maps` and no
+    reconstruction, which may hold a whole model; observers see the whole decision)."""
     depth_rmse_m: float | None
     """Depth RMSE of the policy's estimate against the true depth of the views it saw (m);
     None where the policy estimates no depth or the views show no workspace pixel."""
@@ -164,11 +165,11 @@ def call_hook(observer: Any, hook: str, *args: Any) -> bool:
 
 
 def _without_depth_maps(decision: Decision) -> Decision:
-    """The decision without the callable that holds the policy's estimate (memory)."""
-    try:
-        return dataclasses.replace(decision, depth_maps=None)
-    except (TypeError, ValueError):  # a subclass replace cannot rebuild
-        return decision
+    """The decision's record fields as a plain `Decision`, without `depth_maps` and without
+    what a policy's own decision type adds (a reconstruction, a scene estimate): those may hold
+    a whole model, and a round keeps every step."""
+    fields = {f.name: getattr(decision, f.name) for f in dataclasses.fields(Decision)}
+    return Decision(**{**fields, "depth_maps": None})
 
 
 def _slim(info: Mapping[str, Any]) -> dict[str, Any]:

@@ -86,7 +86,7 @@ def test_act_returns_the_best_feasible_grasp_as_an_env_action():
     ]
     detector = ListDetector(grasps)
     agent = GraspingAgent(SensorDepthReconstructor("single"), detector, WORKSPACE)
-    plan = agent.plan(_obs())
+    plan = agent.decide(_obs())
     assert plan.grasp is grasps[3] and plan.num_grasps == 4
     action = plan.action
     assert action["no_grasp"] == 0 and action["width"].shape == (1,)
@@ -112,7 +112,7 @@ def test_no_grasp_decisions_say_why(depth_m, grasps, reason):
     if depth_m > 1.0:
         obs["cam2world_cv"][0, 2, 3] = 0.5  # camera at 0.5 m sees "depth" 5 m: below the table
     agent = GraspingAgent(SensorDepthReconstructor("single"), ListDetector(grasps), WORKSPACE)
-    plan = agent.plan(obs)
+    plan = agent.decide(obs)
     assert plan.grasp is None and plan.no_grasp_reason == reason
     assert plan.action["no_grasp"] == 1
 
@@ -128,7 +128,7 @@ def test_info_reaches_only_the_ground_truth_oracle():
     assert oracle.uses_ground_truth
     with pytest.raises(ValueError, match="oracle"):
         oracle.act(obs)
-    plan = oracle.plan(obs, {"gt_depth": obs["sensor_depth"]})
+    plan = oracle.decide(obs, {"gt_depth": obs["sensor_depth"]})
     assert plan.num_points > 100
 
 
