@@ -48,7 +48,7 @@ def test_the_protocol_imports_no_agent_code():
 
 
 @pytest.mark.parametrize("run_dir", COMMITTED_RUNS, ids=lambda p: p.name)
-def test_a_committed_run_loads_in_the_old_format_and_resumes_with_nothing_to_do(
+def test_a_committed_run_loads_and_resumes_without_rerunning_a_round(
     run_dir: Path, tmp_path: Path
 ):
     config = load_config(run_dir)
@@ -62,9 +62,12 @@ def test_a_committed_run_loads_in_the_old_format_and_resumes_with_nothing_to_do(
     shutil.copytree(
         run_dir, copy, ignore=shutil.ignore_patterns("*.png", "summary*", "sessions.jsonl")
     )
-    committed = open_run_dir(config, copy)  # not "another config"
-    assert rounds_to_run(config, {round_key(r) for r in committed}) == []
-    assert run_benchmark(config, copy) == 0
+    committed = {round_key(r) for r in open_run_dir(config, copy)}  # not "another config"
+    todo = rounds_to_run(config, committed)
+    # A committed run may be a chunk of a longer one: what is left is exactly what it lacks.
+    assert len(committed) + len(todo) == config.rounds * len(config.cells())
+    assert committed.isdisjoint(todo)
+    assert run_benchmark(config, copy, max_rounds=0) == 0
     assert (copy / "config.json").read_text() == (run_dir / "config.json").read_text()
     assert (copy / "rounds.jsonl").read_text() == (run_dir / "rounds.jsonl").read_text()
     with pytest.raises(AnotherConfigError, match="another config"):
