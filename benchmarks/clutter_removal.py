@@ -50,7 +50,7 @@ from rgbgrasp_env.protocol import (
 )
 from rgbgrasp_env.protocol import run_benchmark as run_protocol
 from rgbgrasp_env.protocol.config import field_docs
-from rgbgrasp_task.options import parse_option
+from rgbgrasp_task.options import parse_options
 from rgbgrasp_task.registry import is_entry_point, resolve_entry_point
 
 RUNS_DIR = Path(__file__).resolve().parent.parent / "runs" / "clutter_removal"
@@ -197,7 +197,7 @@ def _policy_config(path: Path | None) -> dict[str, Any]:
 
 def _options(texts: Sequence[str], flag: str) -> dict[str, Any]:
     try:
-        return dict(parse_option(t) for t in texts)
+        return parse_options(texts)
     except ValueError as error:
         raise SystemExit(f"{flag}: {error}") from None
 
@@ -317,7 +317,7 @@ def parse_args(
         "--nerf-warm-start-steps",
         type=int,
         help="attempts after a round's first warm-start from its previous NeRF and train this "
-        "many steps (benchmarks/nerf_warm_start.py); default: from scratch, as the paper",
+        "many steps (benchmarks/studies/nerf_warm_start.py); default: from scratch, as the paper",
     )
     cells = parser.add_argument_group("cells and rounds (rgbgrasp_env.protocol.ProtocolConfig)")
     docs = field_docs(ProtocolConfig)
@@ -367,6 +367,8 @@ def parse_args(
         name for name in (*CONFIG_FLAGS, *POLICY_FLAGS) if getattr(args, name) not in (None, [])
     ]
     if args.resume is not None:
+        if args.out is not None:
+            given.append("out")
         if given:
             parser.error(f"--resume takes the run's own config; drop {sorted(given)}")
         return None, args
@@ -429,7 +431,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         run_dir = args.out or RUNS_DIR / run_name(config)
         if (run_dir / "rounds.jsonl").exists():
             raise SystemExit(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
-        check_policies_build(config)
+    check_policies_build(config)  # on a resume too: it may be another machine
     try:
         errors = run_benchmark(config, run_dir, args.workers, args.max_rounds, args.backend)
     except KeyboardInterrupt:

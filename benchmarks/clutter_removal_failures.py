@@ -29,28 +29,10 @@ from pathlib import Path
 
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol.diagnosis import (
-    KINDS,
     PENETRATION_M,
-    TrueSurface,
-    diagnose_grasp,
-    diagnose_round,
     diagnose_runs,
     summarize_diagnoses,
-    true_surfaces,
 )
-
-__all__ = [
-    "KINDS",
-    "NOTES",
-    "PENETRATION_M",
-    "TrueSurface",
-    "diagnose_grasp",
-    "diagnose_round",
-    "diagnose_runs",
-    "main",
-    "summarize_diagnoses",
-    "true_surfaces",
-]
 
 NOTES = (
     "Per cell, over the scenes every method listed played: `grasps` executed grasps, their "

@@ -19,7 +19,9 @@ wrist-camera views the policy saw), `attempt_<k>_grasp.png` (the scene before th
 along its approach and from its side, the hand drawn green where the grasp succeeded, red where
 it failed) and `attempt_<k>_after.png` (overview camera after the step); with `--replay`,
 `replay.json` (per step: logged and replayed outcome, reason, object). Prints one line per
-attempt.
+attempt. With `--export DIR`, the observation of each attempt k also goes to `DIR/attempt_<k>/`
+as a folder in nerfstudio's format with its ground truth alongside (`rgbgrasp_env.export`),
+which `python -m rgbgrasp_agent.from_images DIR/attempt_0 --out OUT` takes.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import cv2
 import numpy as np
 
 from benchmarks.clutter_removal import benchmark_config
+from rgbgrasp_env.export import export_observation
 from rgbgrasp_env.protocol import (
     MissingRoundError,
     ProtocolConfig,
@@ -127,8 +130,16 @@ class DrawSteps:
     the grasp before it (rendered then, the hand drawn once the outcome is known), and the
     overview after it. The environment needs `render_mode="rgb_array"`."""
 
-    def __init__(self, env: Any, out: Path, hand: HandGeometry = SIMULATED_PANDA_HAND) -> None:
+    def __init__(
+        self,
+        env: Any,
+        out: Path,
+        hand: HandGeometry = SIMULATED_PANDA_HAND,
+        export: Path | None = None,
+    ) -> None:
         self.env, self.out, self.hand = env, out, hand
+        self.export = export
+        """Where each attempt's observation goes as a nerfstudio folder (None: nowhere)."""
         self.step = 0
         self._pending: tuple[np.ndarray, float, np.ndarray, np.ndarray, np.ndarray] | None = None
         out.mkdir(parents=True, exist_ok=True)
@@ -136,6 +147,9 @@ class DrawSteps:
     def before_step(self, obs: Mapping[str, np.ndarray], info: Any, decision: Decision) -> None:
         k = self.step
         cv2.imwrite(str(self.out / f"attempt_{k}_views.png"), image_grid(obs["rgb"])[..., ::-1])
+        if self.export is not None:
+            folder = self.export / f"attempt_{k}"
+            export_observation(obs, info, folder, workspace=self.env.unwrapped.workspace)
         pose, width, no_grasp = parse_action(decision.action)
         self._pending = None
         if not no_grasp:
@@ -163,24 +177,30 @@ class DrawSteps:
         cv2.imwrite(str(self.out / f"attempt_{k}_after.png"), after[..., ::-1])
 
 
-def play_live(config: ProtocolConfig, cell: Sequence[str], out: Path) -> list[dict]:
-    """Play round 0 of a cell live with the config's one policy, drawing it into `out`; its
-    attempt lines."""
+def play_live(
+    config: ProtocolConfig, cell: Sequence[str], out: Path, export: Path | None = None
+) -> list[dict]:
+    """Play round 0 of a cell live with the config's one policy, drawing it into `out` (and
+    exporting each observation under `export`); its attempt lines."""
     name, scene, materials, trajectory = cell
     env = make_env(config, scene, materials, trajectory, render_mode="rgb_array")
     try:
         policy = config.policy(name).build(env.unwrapped.workspace)
+        observer = DrawSteps(env, out, export=export)
         result = play_round(
-            env, policy, config.seed, observer=DrawSteps(env, out), rmse_stride=config.rmse_stride
+            env, policy, config.seed, observer=observer, rmse_stride=config.rmse_stride
         )
     finally:
         env.close()
     return attempt_lines((*cell, 0), result)
 
 
-def replay_logged(run_dir: Path, key: tuple, out: Path) -> tuple[list[dict], list[dict]]:
-    """Replay a logged round of a run directory, drawing it into `out`; (its attempt lines, the
-    replayed steps). SystemExit naming what the run has when it lacks the round."""
+def replay_logged(
+    run_dir: Path, key: tuple, out: Path, export: Path | None = None
+) -> tuple[list[dict], list[dict]]:
+    """Replay a logged round of a run directory, drawing it into `out` (and exporting each
+    observation under `export`); (its attempt lines, the replayed steps). SystemExit naming
+    what the run has when it lacks the round."""
     try:
         config = load_config(run_dir)
         round_line, lines = load_round(run_dir, key)
@@ -188,7 +208,8 @@ def replay_logged(run_dir: Path, key: tuple, out: Path) -> tuple[list[dict], lis
         raise SystemExit(str(error)) from None
     env = make_env(config, *key[1:4], render_mode="rgb_array")
     try:
-        replay = replay_round(env, lines, round_line=round_line, observer=DrawSteps(env, out))
+        observer = DrawSteps(env, out, export=export)
+        replay = replay_round(env, lines, round_line=round_line, observer=observer)
     finally:
         env.close()
     (out / "replay.json").write_text(json.dumps(replay.steps, indent=1) + "\n")
@@ -208,10 +229,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--round", type=int, default=0, help="round of the run (--replay)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (live)")
     parser.add_argument("--out", type=Path, default=Path("runs/demo"))
+    parser.add_argument(
+        "--export",
+        type=Path,
+        metavar="DIR",
+        help="also write each attempt's observation to DIR/attempt_<k>/ (nerfstudio format)",
+    )
     args = parser.parse_args(argv)
     if args.replay is not None:
         key = (args.method, args.scene, args.materials, args.trajectory, args.round)
-        lines, steps = replay_logged(args.replay, key, args.out)
+        lines, steps = replay_logged(args.replay, key, args.out, args.export)
     else:
         config = benchmark_config(
             (args.method,), rounds=1, seed=args.seed, trajectories=(args.trajectory,)
@@ -219,7 +246,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         if args.policy is not None:
             config = dataclasses.replace(config, policies=(user_policy_spec(args.policy),))
         cell = (config.policy_names[0], args.scene, args.materials, args.trajectory)
-        lines = play_live(config, cell, args.out)
+        lines = play_live(config, cell, args.out, args.export)
         steps = [{"matches": True} for _ in lines]
     for line, step in zip(lines, steps, strict=False):  # a diverged replay may end early
         flag = "" if step["matches"] else f"  REPLAY DIFFERS: {step['replayed']}"
@@ -230,6 +257,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.replay is not None:
         print(f"{sum(s['matches'] for s in steps)} of {len(lines)} steps replayed as logged")
     print(f"images written to {args.out}/")
+    if args.export is not None:
+        print(f"observations exported to {args.export}/attempt_<k>/")
 
 
 if __name__ == "__main__":

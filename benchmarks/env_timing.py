@@ -2,50 +2,59 @@
 
     python -m benchmarks.env_timing [--rounds 3]
 
-For each scene type, a full Panda arm, 12 approach views of 240 x 320 pixels, the ground-truth
-oracle as the policy (so grasps really execute). `reset_s` is the whole `reset()` (scene
-generation plus the first trajectory); `capture_per_view_s` is one view of a trajectory (arm
-motion, IK and rendering), `grasp_s` one executed grasp (without settling and recapture).
+For each scene type, a full Panda arm, 12 approach views of 240 x 320 pixels, the privileged
+top-down oracle as the policy (so grasps really execute), through the protocol's round loop.
+`reset_s` is `reset()`'s scene generation plus its first trajectory (the environment's own
+timing); `capture_per_view_s` is one view of a trajectory (arm motion, IK and rendering),
+`grasp_s` one executed grasp (without settling and recapture).
 Writes `results/env_timing.{json,md}`.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 
 import gymnasium as gym
 import numpy as np
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import write_results
-from rgbgrasp_env.oracle_grasps import top_down_grasp
-from rgbgrasp_task.grasp import grasp_action
+from rgbgrasp_env.oracle_grasps import TopDownOracle
+from rgbgrasp_env.protocol.round_loop import play_round
+
+
+class FirstSteps:
+    """Observes the oracle's round: the capture time of the first observation, and stops
+    after `steps` executed grasps."""
+
+    def __init__(self, steps: int) -> None:
+        self.steps, self.seen, self.first_info = steps, 0, None
+
+    def before_step(self, obs: dict, info: dict, decision) -> bool:
+        if self.first_info is None:
+            self.first_info = info
+        self.seen += 1
+        return self.seen > self.steps
 
 
 def time_scene(scene: str, rounds: int, sensor_depth: bool) -> dict:
     env = gym.make(
         f"RGBGrasp/{scene.capitalize()}-v0", materials="mixed", sensor_depth=sensor_depth
     )
-    resets, captures, grasps, views = [], [], [], 0
+    oracle = TopDownOracle(env)
+    resets, captures, grasps = [], [], []
     for seed in range(rounds):
-        t0 = time.perf_counter()
-        obs, info = env.reset(seed=seed)
-        resets.append(time.perf_counter() - t0)
-        captures.append(info["timing"]["capture_s"] / len(obs["rgb"]))
-        world = env.unwrapped.world
-        for _ in range(3):
-            present = np.flatnonzero(world.present)
-            grasp = top_down_grasp(world, int(present[0])) if len(present) else None
-            if grasp is None:
-                break
-            _, _, terminated, _, info = env.step(grasp_action(grasp.T_world_tcp, grasp.width))
-            grasps.append(info["timing"]["grasp_s"])
-            if "capture_s" in info["timing"]:
-                captures.append(info["timing"]["capture_s"] / len(obs["rgb"]))
-            if terminated:
-                break
-        views += len(obs["rgb"])
+        observer = FirstSteps(3)
+        result = play_round(env, oracle, seed, observer=observer)
+        timing = observer.first_info["timing"]
+        resets.append(timing["scene_s"] + timing["capture_s"])
+        captures.append(timing["capture_s"] / env.unwrapped.num_views)
+        for step in result.steps:
+            if step.no_grasp:
+                continue
+            grasps.append(step.info["timing"]["grasp_s"])
+            if "capture_s" in step.info["timing"]:
+                captures.append(step.info["timing"]["capture_s"] / env.unwrapped.num_views)
     env.close()
     return {
         "scene": scene,

@@ -18,28 +18,41 @@ import numpy as np
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import write_results
-from rgbgrasp_env.oracle_grasps import top_down_grasp
-from rgbgrasp_task.grasp import grasp_action
+from rgbgrasp_env.oracle_grasps import TopDownOracle
+from rgbgrasp_env.protocol.round_loop import play_round
+
+
+class OneGrasp:
+    """Stops the round after its first decision; remembers which object the oracle took."""
+
+    def __init__(self, env) -> None:
+        self.env, self.target = env, None
+
+    def before_step(self, obs, info, decision) -> bool:
+        if self.target is not None:
+            return True
+        world = self.env.unwrapped.world
+        self.target = world.objects[int(np.flatnonzero(world.present)[0])].mesh
+        return False
 
 
 def run(materials: str, seeds: int, robot: str) -> dict:
     env = gym.make(
         "RGBGrasp/Packed-v0", materials=materials, num_objects=1, num_views=1, robot=robot
     )
+    oracle = TopDownOracle(env)
     successes, reasons = 0, collections.Counter()
     for seed in range(seeds):
-        env.reset(seed=seed)
-        world = env.unwrapped.world
-        i = int(np.flatnonzero(world.present)[0])
-        grasp = top_down_grasp(world, i)
-        if grasp is None:
+        observer = OneGrasp(env)
+        (step,) = play_round(env, oracle, seed, observer=observer).steps
+        mesh = observer.target
+        if step.no_grasp:
             reasons["oracle_found_no_grasp"] += 1
             continue
-        _, reward, _, _, info = env.step(grasp_action(grasp.T_world_tcp, grasp.width))
-        successes += int(reward)
-        if not reward:
-            reasons[f"{world.objects[i].mesh.family}:{info['failure_reason']}"] += 1
-        print(f"{materials} seed {seed}: {world.objects[i].mesh.name} -> {reward}", flush=True)
+        successes += int(step.reward)
+        if not step.reward:
+            reasons[f"{mesh.family}:{step.info['failure_reason']}"] += 1
+        print(f"{materials} seed {seed}: {mesh.name} -> {step.reward:g}", flush=True)
     env.close()
     return {
         "objects": "test-split isolated",

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from rgbgrasp_env.protocol.records import machine_description
 
-__all__ = ["RESULTS_DIR", "invoked_command", "machine_description", "write_results"]
+__all__ = ["RESULTS_DIR", "invoked_command", "write_results"]
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 

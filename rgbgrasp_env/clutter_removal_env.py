@@ -277,6 +277,9 @@ class ClutterRemovalEnv(gym.Env):
         self.trajectory, self.num_views = trajectory, num_views
         self.robot_kind, self.sensor_depth = robot, sensor_depth
         self.workspace = workspace
+        self.hand = HAND
+        """The hand that executes the grasps (`rgbgrasp_task.hand.HandGeometry`): what a
+        detector should plan with."""
         self.trajectory_config, self.sensor_config = trajectory_config, sensor_config
         self.grasp_config = grasp_config
         self.show_robot_in_views = show_robot_in_views

@@ -13,12 +13,14 @@ with the fingers reaching down to about `grasp_depth` below the object's top.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import trimesh
 
 from rgbgrasp_env.robot import HAND
 from rgbgrasp_env.scene import World
+from rgbgrasp_task.grasp import grasp_action, no_grasp_action
 
 
 @dataclass(frozen=True)
@@ -86,3 +88,23 @@ def top_down_grasp(
     T[:3, 2] = z_axis
     T[:3, 3] = [centre[0], centre[1], tcp_z]
     return OracleGrasp(T, min(width + config.width_margin, HAND.max_width), width)
+
+
+class TopDownOracle:
+    """A privileged policy for the protocol's round loop: the top-down oracle grasp of the
+    first object still present, read off the simulator's state (`env.unwrapped.world`), or
+    "no grasp" when it finds none. For physics checks and timing; no agent may use it."""
+
+    uses_ground_truth = True
+
+    def __init__(self, env: Any, config: OracleConfig = OracleConfig()) -> None:
+        self.env, self.config = env, config
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: Any, info: Any = None) -> dict:
+        world = self.env.unwrapped.world
+        present = np.flatnonzero(world.present)
+        grasp = top_down_grasp(world, int(present[0]), self.config) if len(present) else None
+        return no_grasp_action() if grasp is None else grasp_action(grasp.T_world_tcp, grasp.width)

@@ -82,3 +82,28 @@ def backproject(
         [(u[valid] - K[0, 2]) / K[0, 0] * z, (v[valid] - K[1, 2]) / K[1, 1] * z, z], -1
     )
     return x_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+
+
+NERFSTUDIO_PIXEL_CENTER = 0.5
+"""Where nerfstudio's (and COLMAP's, instant-ngp's) intrinsics put the centre of the top-left
+pixel; this project's K puts it at 0."""
+
+
+def intrinsic_cv_from_nerfstudio(fl_x: float, fl_y: float, cx: float, cy: float) -> np.ndarray:
+    """This project's 3x3 K (pixel (0, 0) the top-left pixel's centre) of nerfstudio's
+    intrinsics `fl_x, fl_y, cx, cy` (that centre at (0.5, 0.5)), pixels."""
+    c = NERFSTUDIO_PIXEL_CENTER
+    return np.array([[fl_x, 0.0, cx - c], [0.0, fl_y, cy - c], [0.0, 0.0, 1.0]])
+
+
+def nerfstudio_from_intrinsic_cv(K: np.ndarray) -> dict[str, float]:
+    """nerfstudio's `fl_x, fl_y, cx, cy` of this project's K (the inverse of
+    `intrinsic_cv_from_nerfstudio`)."""
+    k = np.asarray(K, dtype=float)
+    c = NERFSTUDIO_PIXEL_CENTER
+    return {
+        "fl_x": float(k[0, 0]),
+        "fl_y": float(k[1, 1]),
+        "cx": float(k[0, 2]) + c,
+        "cy": float(k[1, 2]) + c,
+    }

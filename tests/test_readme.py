@@ -74,8 +74,12 @@ def test_the_vgn_command_parses_and_names_its_variant():
 
 
 def test_every_module_the_readme_names_has_a_command_line():
-    modules = set(re.findall(r"python -m (benchmarks[\w.]*)", README))
-    assert {"benchmarks.clutter_removal", "benchmarks.demo_round"} <= modules
+    modules = set(re.findall(r"python -m ((?:benchmarks|rgbgrasp_agent)[\w.]*)", README))
+    assert {
+        "benchmarks.clutter_removal",
+        "benchmarks.demo_round",
+        "rgbgrasp_agent.from_images",
+    } <= modules
     for module in sorted(modules):
         done = _run(["-m", module, "--help"], ROOT)
         assert done.returncode == 0, (module, done.stderr[-2000:])

@@ -31,6 +31,7 @@ from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.policy import GraspingAgent, make_agent
 from rgbgrasp_env.protocol.round_loop import play_round
 from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
+from rgbgrasp_task.options import parse_options
 from rgbgrasp_task.workspace import Workspace
 
 DEFAULT_ROWS = [
@@ -76,17 +77,20 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="first scene seed")
     parser.add_argument(
         "--detector-option",
-        nargs=2,
         action="append",
         default=[],
-        metavar=("FIELD", "VALUE"),
-        help="override a field of AntipodalDetectorConfig, e.g. finger_clearance 0.008",
+        metavar="KEY=VALUE",
+        help="a field of AntipodalDetectorConfig (VALUE is JSON or text; repeatable), e.g. "
+        "finger_clearance=0.008",
     )
     parser.add_argument("--out", type=Path, default=RESULTS_DIR)
     args = parser.parse_args()
 
     workspace = Workspace()
-    options = {name: json.loads(value) for name, value in args.detector_option}
+    try:
+        options = parse_options(args.detector_option)
+    except ValueError as error:
+        parser.error(f"--detector-option: {error}")
     # The best-scored grasp, feasible or not: the detector alone is measured.
     oracle = make_agent(
         "gt-depth", workspace, hand=SIMULATED_PANDA_HAND, select="best", detector_options=options

@@ -107,7 +107,7 @@ class GroundTruthDepthReconstructor:
     can give, they are not a method.
 
     The default clean-up keeps every point (no outlier removal), as the grasping ceiling
-    benchmark (`benchmarks/grasp_ceiling.py`) does.
+    benchmark (`benchmarks/studies/grasp_ceiling.py`) does.
     """
 
     uses_ground_truth = True

@@ -175,7 +175,8 @@ class NerfReconstructor:
             ghost that grasps close on (`TrainerConfig.change_focus_fraction` has what was
             tried), which is why the clutter benchmark trains from scratch. `reset()` (called
             by `GraspingAgent.reset` at the start of a round) forgets the previous
-            reconstruction; `benchmarks/nerf_warm_start.py` measures it against from-scratch.
+            reconstruction; `benchmarks/studies/nerf_warm_start.py` measures it against
+            from-scratch.
         **config_overrides: fields of the `NerfConfig` by dotted key (`trainer.steps=200`,
             `loss.rank_weight=0.05`), applied to the preset.
     """

@@ -126,7 +126,7 @@ def _run_processes(
     ]
     for p in procs:
         p.start()
-    running = count
+    running, reported = count, set()
     try:
         while running:
             try:
@@ -140,14 +140,24 @@ def _run_processes(
             elif kind == "event":
                 handler.on_event(a, b)
             elif kind == "done":
+                reported.add(a)
                 handler.on_done(tasks[a], b)
             else:
+                reported.add(a)
                 handler.on_error(tasks[a], b)
     finally:
         for p in procs:
             if p.is_alive():
                 p.terminate()
             p.join()
+    # A worker killed from outside (out of memory, a crash in native code) reports neither its
+    # task nor the results still buffered in its queue: those tasks failed, and say so.
+    codes = sorted({p.exitcode for p in procs if p.exitcode})
+    for index in sorted(set(range(len(tasks))) - reported):
+        handler.on_error(
+            tasks[index],
+            f"a worker process exited (exit codes {codes or 'none'}) before reporting this task",
+        )
 
 
 class _TaskActor:

@@ -13,6 +13,7 @@ successes, end, depth_rmse_m, wall_s, machine, then what names the policy (`poli
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import platform
@@ -49,6 +50,7 @@ def key_labels(key: RoundKey) -> dict[str, Any]:
     return dict(zip(KEY_FIELDS, key, strict=True))
 
 
+@functools.cache
 def machine_description() -> str:
     """CPU model and core count of this machine, e.g. 'Intel Xeon ..., 2 cores, Linux'."""
     model = platform.processor() or platform.machine()

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from benchmarks.clutter_removal import benchmark_config
-from benchmarks.clutter_removal_failures import (
+from benchmarks.clutter_removal_failures import main
+from rgbgrasp_env.protocol import run_benchmark
+from rgbgrasp_env.protocol.diagnosis import (
     KINDS,
     PENETRATION_M,
     TrueSurface,
     diagnose_grasp,
     diagnose_runs,
-    main,
     summarize_diagnoses,
 )
-from rgbgrasp_env.protocol import run_benchmark
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import SIMULATED_PANDA_HAND as HAND
 

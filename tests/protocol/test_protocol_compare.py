@@ -47,3 +47,26 @@ def test_every_session_of_a_run_directory_records_its_install(tmp_path):
     assert len(sessions) == 2
     assert sessions[0]["packages"]["mujoco"] and sessions[0]["packages"]["numpy"]
     assert "machine" in sessions[0] and "mujoco_gl" in sessions[0]
+
+
+def test_a_worker_process_that_dies_reports_its_tasks_as_failed():
+    from rgbgrasp_env.protocol.executors import run_tasks
+    from tests.protocol.dying_worker import make_dying_worker
+
+    done, failed = {}, []
+
+    class Handler:
+        def on_event(self, kind, payload):
+            pass
+
+        def on_done(self, task, result):
+            done[task] = result
+
+        def on_error(self, task, traceback):
+            failed.append(task)
+
+    tasks = list(range(6))
+    run_tasks(make_dying_worker, tasks, Handler(), workers=2)
+    assert 2 in failed  # never silently lost
+    assert sorted([*done, *failed]) == tasks  # every task is accounted for, once
+    assert all(done[t] == t * t for t in done)

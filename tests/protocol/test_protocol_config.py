@@ -48,9 +48,7 @@ def test_the_protocol_imports_no_agent_code():
 
 
 @pytest.mark.parametrize("run_dir", COMMITTED_RUNS, ids=lambda p: p.name)
-def test_a_committed_run_loads_and_resumes_without_rerunning_a_round(
-    run_dir: Path, tmp_path: Path
-):
+def test_a_committed_run_loads_and_resumes_without_rerunning_a_round(run_dir: Path, tmp_path: Path):
     config = load_config(run_dir)
     old = json.loads((run_dir / "config.json").read_text())
     assert all(p.factory == METHOD_POLICY_FACTORY for p in config.policies)
