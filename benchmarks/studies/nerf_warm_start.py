@@ -14,7 +14,9 @@ scene changes as it does in a round) and reconstructs every observation after th
 
 Each observation is scored by the benchmark's depth RMSE over workspace pixels and by whether
 the grasp the agent would execute on its cloud (the benchmark's detector and selection) closes
-on nothing: no true object surface point lies between its fingers. A warm start that keeps a
+on nothing: no true object surface point lies in the region its fingers close over (the
+failure diagnosis' `closing_region_mask`; the committed `nerf_warm_start.md` was measured with a
+1 x 2 cm box around the TCP instead). A warm start that keeps a
 lifted object's ghost proposes grasps on it. Time and RMSE ratios are taken against `scratch`
 on the same observation.
 
@@ -38,35 +40,20 @@ from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.nerf import preset
 from rgbgrasp_agent.policy import GraspingAgent, make_agent
 from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
+from rgbgrasp_env.protocol.diagnosis import closing_region_mask, true_surfaces
 from rgbgrasp_env.protocol.round_loop import play_round
 from rgbgrasp_task.depth_metrics import depth_maps_rmse
 from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
-from rgbgrasp_task.point_cloud import fuse_depth_maps
 
 
-def object_surface(obs: dict, info: dict) -> np.ndarray:
-    """(N, 3) world points of every view's ground-truth depth on scene objects."""
-    depth = {
-        i: np.where(seg > 0, d, 0.0)
-        for i, (d, seg) in enumerate(zip(info["gt_depth"], info["gt_segmentation"], strict=True))
-    }
-    return fuse_depth_maps(depth, obs["cam2world_cv"], obs["intrinsic_cv"])
+def closes_on_nothing(grasp, surfaces) -> bool:
+    """Whether no true object surface point lies in the region the fingers close over (the
+    failure diagnosis' `closing_region_mask`, with the simulated hand)."""
+    hand = SIMULATED_PANDA_HAND
+    return not any(closing_region_mask(s.points, grasp, hand).any() for s in surfaces)
 
 
-def closes_on_nothing(grasp, objects: np.ndarray) -> bool:
-    """Whether no object point lies in the closing region of `grasp`: between the fingers
-    (|y| < width / 2), within 1 cm of the closing plane (|x|) and 2 cm along the approach (|z|)
-    of the TCP frame."""
-    local = (objects - grasp.T_world_tcp[:3, 3]) @ grasp.T_world_tcp[:3, :3]
-    inside = (
-        (np.abs(local[:, 1]) < grasp.width / 2)
-        & (np.abs(local[:, 0]) < 0.01)
-        & (np.abs(local[:, 2]) < 0.02)
-    )
-    return not inside.any()
-
-
-def score(agent, obs, info, workspace, stride: int) -> tuple[float, float, float]:
+def score(agent, obs, info, workspace, stride: int, surfaces) -> tuple[float, float, float]:
     """(seconds to reconstruct, depth RMSE in metres, 1 if the agent's grasp closes on nothing
     else 0; NaN when it finds no grasp) of one observation."""
     plan = agent.decide(obs)
@@ -78,11 +65,7 @@ def score(agent, obs, info, workspace, stride: int) -> tuple[float, float, float
         workspace,
         stride,
     )
-    empty = (
-        np.nan
-        if plan.grasp is None
-        else float(closes_on_nothing(plan.grasp, object_surface(obs, info)))
-    )
+    empty = np.nan if plan.grasp is None else float(closes_on_nothing(plan.grasp, surfaces))
     return plan.timing["reconstruct_s"], float(rmse), empty
 
 
@@ -91,8 +74,11 @@ class ScoreLaterObservations:
     warm starts continue from it), scores every variant on each later one, and stops the round
     after `grasps` oracle grasps."""
 
-    def __init__(self, agents: dict[str, GraspingAgent], grasps: int, stride: int, label: str):
-        self.agents, self.grasps, self.stride, self.label = agents, grasps, stride, label
+    def __init__(
+        self, env, agents: dict[str, GraspingAgent], grasps: int, stride: int, label: str
+    ) -> None:
+        self.env, self.agents, self.grasps = env, agents, grasps
+        self.stride, self.label = stride, label
         self.seen = 0
         self.scores: dict[str, list[tuple[float, float, float]]] = defaultdict(list)
 
@@ -105,8 +91,9 @@ class ScoreLaterObservations:
                     agent.reconstructor.continue_from(first)
         else:
             line = []
+            surfaces = true_surfaces(self.env.unwrapped.world)
             for run, agent in self.agents.items():
-                s = score(agent, obs, info, workspace, self.stride)
+                s = score(agent, obs, info, workspace, self.stride, surfaces)
                 self.scores[run].append(s)
                 line.append(f"{run} {s[0]:.1f} s {1000 * s[1]:.1f} mm empty {s[2]:.0f}")
             print(f"{self.label} grasp {self.seen}: " + " | ".join(line), flush=True)
@@ -162,7 +149,7 @@ def main() -> None:
                 for run, (cfg, w, _) in runs.items()
             }
             observer = ScoreLaterObservations(
-                agents, args.grasps, args.rmse_stride, f"{scene} seed {seed}"
+                env, agents, args.grasps, args.rmse_stride, f"{scene} seed {seed}"
             )
             result = play_round(env, oracle, seed, observer=observer)
             if result.end != "stopped":
