@@ -51,7 +51,7 @@ from rgbgrasp_env.protocol import (
 from rgbgrasp_env.protocol import run_benchmark as run_protocol
 from rgbgrasp_env.protocol.config import field_docs
 from rgbgrasp_task.options import parse_options
-from rgbgrasp_task.registry import is_entry_point, resolve_entry_point
+from rgbgrasp_task.registry import is_entry_point, resolve_entry_point, short_name
 
 RUNS_DIR = Path(__file__).resolve().parent.parent / "runs" / "clutter_removal"
 DEFAULT_METHODS = ("rgbgrasp", "rgbd-single", "rgbd-fused", "gt-depth")
@@ -133,7 +133,7 @@ def variant_name(method: str, detector: str | None, reconstructor: str | None) -
     """A method's name in the records when parts replace its own: "gt-depth+vgn",
     "rgbd-fused+MyDetector" (an entry point by its attribute), so that run directories of
     several variants go into one report without their rounds colliding."""
-    parts = [p.partition(":")[2].split(".")[-1] or p for p in (reconstructor, detector) if p]
+    parts = [short_name(p) for p in (reconstructor, detector) if p]
     return "+".join([method, *parts])
 
 

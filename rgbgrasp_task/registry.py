@@ -39,6 +39,14 @@ def resolve_entry_point(spec: str) -> Any:
     return obj
 
 
+def short_name(name_or_entry_point: str) -> str:
+    """What records call a part: a name as it is, an entry point by its last attribute
+    ("my_pkg.detectors:nets.Top" -> "Top")."""
+    if not is_entry_point(name_or_entry_point):
+        return name_or_entry_point
+    return name_or_entry_point.partition(":")[2].split(".")[-1] or name_or_entry_point
+
+
 def is_entry_point(text: str) -> bool:
     """Whether `text` looks like a "module:attribute" entry point rather than a name."""
     return isinstance(text, str) and ":" in text

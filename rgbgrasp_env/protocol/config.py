@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from rgbgrasp_env.trajectories import load_trajectory_file, trajectory_label
-from rgbgrasp_task.registry import is_entry_point, resolve_entry_point
+from rgbgrasp_task.registry import is_entry_point, resolve_entry_point, short_name
 
 METHOD_POLICY_FACTORY = "rgbgrasp_agent.policy:method_policy"
 """The factory of the built-in agent's named methods: `(workspace, *, method, detector=None,
@@ -105,7 +105,7 @@ def user_policy_spec(
     """The spec of a user's policy factory "module:attr"; named after the attribute by default."""
     if not is_entry_point(entry_point):
         raise ValueError(f"{entry_point!r} is not a 'module:attribute' entry point")
-    default = entry_point.partition(":")[2].split(".")[-1]
+    default = short_name(entry_point)
     return PolicySpec(name or default, entry_point, dict(options or {}), {"policy": entry_point})
 
 
