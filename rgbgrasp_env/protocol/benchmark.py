@@ -54,7 +54,10 @@ def run_benchmark(
         todo = todo[:max_rounds]
     print(f"{run_dir}: {len(committed)} rounds done, {len(todo)} to run", flush=True)
     log = RunLog(run_dir)
-    handler = _Handler(log, Progress(len(todo), len(committed), workers, committed))
+    progress = Progress(
+        len(todo), len(committed), workers, committed, methods=[key[0] for key in todo]
+    )
+    handler = _Handler(log, progress)
     try:
         run_tasks(RoundWorker(config), todo, handler, workers=workers, backend=backend)
     except KeyboardInterrupt:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import Counter
 from collections.abc import Sequence
 
 from tqdm import tqdm
@@ -15,10 +16,14 @@ class Progress:
     """Rounds done, running SR/DR, and time left, for `total` rounds to run now after
     `done_before` committed ones (`before`: their lines, so the rates count them).
 
-    `parallel` is how many rounds run at once. When one finishes, the others are on average
-    half-way through theirs; the time-left estimate counts that work, so it is not twice too
-    high early in a run with two workers. The bar shows only on a terminal (`disable=None`);
-    the line per round is always printed.
+    `parallel` is how many rounds run at once. With `methods` (the method of each round to
+    run), the time left is the rounds still to run, each at the mean seconds of the finished
+    rounds of its method (committed ones included), a method with none yet at the slowest
+    method's mean, over `parallel`: a NeRF method's rounds take 30x a depth method's, and an
+    estimate over all rounds alike said 191 s with 525 s to go. Without `methods`, every round
+    counts alike; when one finishes, the others are on average half-way through theirs, and
+    the estimate counts that work, so it is not twice too high early with two workers. The bar
+    shows only on a terminal (`disable=None`); the line per round is always printed.
     """
 
     def __init__(
@@ -28,6 +33,7 @@ class Progress:
         parallel: int = 1,
         before: Sequence[dict] = (),
         bar: bool = True,
+        methods: Sequence[str] | None = None,
     ) -> None:
         self.total, self.done_before, self.parallel = total, done_before, max(parallel, 1)
         self.done = 0
@@ -36,6 +42,11 @@ class Progress:
         self.removed = sum(r["removed"] for r in before)
         self.objects = sum(r["objects"] for r in before)
         self.start = time.perf_counter()
+        self.to_run = Counter(methods) if methods is not None else None
+        self.seconds: dict[str, list[float]] = {}
+        for r in before:
+            if r.get("wall_s") is not None and "method" in r:
+                self.seconds.setdefault(r["method"], []).append(float(r["wall_s"]))
         self.bar = tqdm(
             total=done_before + total,
             initial=done_before,
@@ -49,6 +60,11 @@ class Progress:
 
     def seconds_left(self, elapsed: float) -> float:
         """Estimated seconds until all `total` rounds are done, after `elapsed` seconds."""
+        if self.to_run is not None and self.seconds:
+            means = {m: sum(t) / len(t) for m, t in self.seconds.items()}
+            slowest = max(means.values())
+            work = sum(n * means.get(m, slowest) for m, n in self.to_run.items() if n > 0)
+            return work / self.parallel
         in_flight = min(self.parallel - 1, self.total - self.done)
         work = self.done + 0.5 * in_flight
         return (self.total - work) * elapsed / work
@@ -60,6 +76,10 @@ class Progress:
     def round(self, line: dict) -> None:
         """A round was committed: count it, print its line, move the bar."""
         self.done += 1
+        if self.to_run is not None:
+            self.to_run[line["method"]] -= 1
+            if line.get("wall_s") is not None:
+                self.seconds.setdefault(line["method"], []).append(float(line["wall_s"]))
         self.successes += line["successes"]
         self.attempts += line["attempts"]
         self.removed += line["removed"]

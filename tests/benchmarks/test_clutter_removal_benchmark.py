@@ -159,7 +159,17 @@ def test_time_left_counts_the_rounds_in_flight():
     before = [{"successes": 3, "attempts": 4, "removed": 3, "objects": 5}]
     resumed = Progress(total=2, done_before=1, before=before)
     assert resumed.rates() == (0.75, 0.6) and resumed.bar.n == 1 and resumed.bar.total == 3
-    for p in (progress, serial, resumed):
+    # Per method: the slow method's rounds count at its own mean, an unseen one at the slowest.
+    by_method = Progress(total=4, parallel=2, methods=["nerf", "nerf", "depth", "new"])
+    by_method.round({"method": "depth", "successes": 1, "attempts": 1, "removed": 1,
+                     "objects": 4, "wall_s": 2.0, "scene": "pile", "materials": "mixed",
+                     "trajectory": "approach", "seed": 0, "end": "cleared"})  # fmt: skip
+    assert by_method.seconds_left(2.0) == (2.0 + 2.0 + 2.0) / 2  # nothing slower seen yet
+    by_method.round({"method": "nerf", "successes": 0, "attempts": 2, "removed": 0,
+                     "objects": 4, "wall_s": 60.0, "scene": "pile", "materials": "mixed",
+                     "trajectory": "approach", "seed": 0, "end": "failures"})  # fmt: skip
+    assert by_method.seconds_left(62.0) == (60.0 + 60.0) / 2  # one nerf, one unseen left
+    for p in (progress, serial, resumed, by_method):
         p.close()
 
 
