@@ -1,9 +1,11 @@
 """Tables from clutter-removal run directories: success rate, declutter rate, their 95 %
-confidence half-widths over rounds, depth RMSE and seconds per stage, one row per cell.
+confidence intervals over rounds (inside [0, 1]), depth RMSE and seconds per stage, one row per
+cell.
 
     python -m benchmarks.clutter_removal_report runs/clutter_removal/<run> [<run> ...] \\
         [--out DIR] [--name clutter_removal]
-    python -m benchmarks.clutter_removal_report benchmarks/results/runs/*/ --publish
+    python -m benchmarks.clutter_removal_report benchmarks/results/runs/approach_nerf/ \
+        benchmarks/results/runs/approach_rgbd/ benchmarks/results/runs/view_ranges/ --publish
 
 By default the tables go into the first run directory given (into `runs/report/` when that one
 lies in the committed `benchmarks/results/`); `--out DIR` puts them elsewhere, and `--publish`
@@ -12,13 +14,14 @@ does; they record it as `--out benchmarks/results --name <name>`, the same thing
 so that a rebuild from the same rounds leaves them byte for byte).
 
 Only committed rounds count (a line in `rounds.jsonl`); a round found in several run directories
-counts once (the first directory given wins). The definitions of SR, DR and the 95 %
-half-widths are `rgbgrasp_env.protocol.statistics`'s. Besides `<name>.json` / `<name>.md`
+counts once (the first directory given wins). The definitions of SR, DR and the 95 % intervals
+(Korn and Graubard's Wilson interval over rounds) are `rgbgrasp_env.protocol.statistics`'s.
+Besides `<name>.json` / `<name>.md`
 (`benchmarks.results_file`; the Markdown ends with the same figures in the paper's form,
 `benchmarks.report.tables`), it writes `<name>_outcomes.{json,md}` (how each cell's decisions
 ended, success or each failure reason, as fractions, split into a round's first decision and the
 later ones), `<name>_paired.{json,md}` (SR/DR differences between methods, and between view
-ranges, over the rounds they played on the same scenes, with paired 95 % half-widths),
+ranges, over the rounds they played on the same scenes, with paired 95 % intervals),
 `<name>_seconds_by_machine.{json,md}` when several machines added rounds (the stage times of
 each method on each machine, so that no time mixes two machines) and draws `<name>_sr_dr.png`,
 `<name>_paired.png` and, for circular trajectories, `<name>_rmse_view_range.png` (depth RMSE

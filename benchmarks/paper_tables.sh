@@ -24,7 +24,10 @@ run view_ranges --methods rgbgrasp instant-ngp --scenes pile packed --materials 
 
 # --publish: the report writes into benchmarks/results/ only when asked (recorded there as
 # --out benchmarks/results --name clutter_removal, so an unchanged rebuild changes no byte).
-python -m benchmarks.clutter_removal_report "$RUNS"/*/ --publish
+# The three runs above only: runs/ also holds other studies' rounds (detector_*, on the same
+# seeds), which would count twice in a cell.
+python -m benchmarks.clutter_removal_report "$RUNS"/approach_nerf/ "$RUNS"/approach_rgbd/ \
+  "$RUNS"/view_ranges/ --publish
 # Why the approach rows' grasps failed: their logged grasps replayed against the true surfaces.
 python -m benchmarks.clutter_removal_failures "$RUNS"/approach_nerf "$RUNS"/approach_rgbd \
   --out benchmarks/results/failure_diagnoses --workers "$WORKERS"

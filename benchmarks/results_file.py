@@ -96,4 +96,6 @@ def markdown_table(result: dict, title: str, notes: str = "") -> str:
 def _cell(value) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
+    if isinstance(value, list) and value and all(isinstance(v, (int, float)) for v in value):
+        return "[" + ", ".join(_cell(v) for v in value) + "]"  # an interval
     return str(value)

@@ -18,6 +18,15 @@ from rgbgrasp_env.protocol.statistics import (
     view_ranges,
 )
 
+CI_NOTE = (
+    "SR = successful grasps / executed grasps, DR = objects removed / objects placed, pooled "
+    "over a cell's rounds. `*_ci95`: a 95 % interval [lower, upper] with the rounds as the "
+    "independent units (a round's grasps share its scene), inside [0, 1] at any number of "
+    "rounds: Wilson's score interval on the effective number of trials that the ratio "
+    "estimator's variance over rounds gives, widened for few rounds by Student's t (Korn and "
+    "Graubard; `rgbgrasp_env.protocol.statistics`)."
+)
+
 
 def write_report(
     rounds: Sequence[dict],
@@ -42,7 +51,9 @@ def write_report(
         rows,
         "Clutter removal",
         out_dir=out_dir,
-        notes="## In the paper's form\n\n" + paper_form_tables(rows, method_order, degrees),
+        notes=CI_NOTE
+        + "\n\n## In the paper's form\n\n"
+        + paper_form_tables(rows, method_order, degrees),
         machine=machine,
         command=command,
     )
@@ -64,8 +75,10 @@ def write_report(
             "Clutter removal: paired differences on the same scenes",
             out_dir=out_dir,
             notes="Differences a - b of success and declutter rate (fractions) over the rounds "
-            "both cells played on the same seeded scene; a difference larger than its 95 % "
-            "half-width (Student's t over the paired rounds) is significant.",
+            "both cells played on the same seeded scene, with 95 % intervals [lower, upper]: "
+            "Newcombe's square-and-add (MOVER) of the two rates' intervals with the "
+            "correlation of their paired rounds, inside [-1, 1]; a difference whose interval "
+            "excludes 0 is significant.",
             machine=machine,
             command=command,
         )

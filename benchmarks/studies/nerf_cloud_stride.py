@@ -45,10 +45,16 @@ from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig
 from rgbgrasp_env.protocol.config import ProtocolConfig, load_config
 from rgbgrasp_env.protocol.diagnosis import KINDS, diagnose_grasp, true_surfaces
-from rgbgrasp_env.protocol.records import load_runs, read_jsonl, rewrite_jsonl, round_key
+from rgbgrasp_env.protocol.records import (
+    load_runs,
+    machine_description,
+    read_jsonl,
+    rewrite_jsonl,
+    round_key,
+)
 from rgbgrasp_env.protocol.replay import replay_to
 from rgbgrasp_env.protocol.runner import make_env
-from rgbgrasp_env.protocol.statistics import ratio_ci95
+from rgbgrasp_env.protocol.statistics import paired_ratio_difference, round4, round_interval
 
 ORACLE = "gt-depth"
 """The variant that executes the ground-truth depth oracle's grasp (the ceiling)."""
@@ -150,6 +156,7 @@ def run_observation(
         "strides": list(strides),
         "logged_outcome": logged["outcome"],
         "fit_s": round(fit_s, 3),
+        "machine": machine_description(),
         "variants": variants,
     }
 
@@ -158,8 +165,8 @@ def summarize(lines: Sequence[dict]) -> list[dict]:
     """One row per (method, scene, materials, trajectory, variant) over the observations: their
     success rate, failure kinds and no-grasp share (fractions of the observations), mean cloud
     size and seconds, and the paired difference in success against the cell's first variant
-    with a 95 % half-width that takes the rounds as the independent units (observations of one
-    round share its scene)."""
+    with its 95 % interval that takes the rounds as the independent units (observations of one
+    round share its scene; `statistics.paired_ratio_difference`)."""
     cells: dict[tuple[str, str, str, str], list[dict]] = {}
     for line in lines:
         key = (line["method"], line["scene"], line["materials"], line["trajectory"])
@@ -196,12 +203,16 @@ def summarize(lines: Sequence[dict]) -> list[dict]:
             row["cloud_s"] = round(float(np.mean([r["cloud_s"] for r in records])), 3)
             row["detect_s"] = round(float(np.mean([r["detect_s"] for r in records])), 3)
             if name != names[0]:
-                diff = success[name] - success[names[0]]
-                per_round = [float(diff[of_round == r].sum()) for r in rounds]
-                counts = [float((of_round == r).sum()) for r in rounds]
-                half = ratio_ci95(per_round, counts)
-                row[f"success_vs_{names[0].replace(' ', '_')}"] = round(float(diff.mean()), 4)
-                row["success_diff_ci95"] = None if half is None else round(half, 4)
+                per_round = [
+                    [
+                        (float(success[n][of_round == r].sum()), float((of_round == r).sum()))
+                        for r in rounds
+                    ]
+                    for n in (name, names[0])
+                ]
+                diff, interval = paired_ratio_difference(*per_round)
+                row[f"success_vs_{names[0].replace(' ', '_')}"] = round4(diff)
+                row["success_diff_ci95"] = round_interval(interval)
             rows.append(row)
     return rows
 
@@ -217,7 +228,8 @@ NOTES = (
     "(`rgbgrasp_env/protocol/diagnosis.py`); `num_points`, `cloud_s`, `detect_s`: cloud "
     "size and seconds to build it and to detect on it; `success_vs_<first>`: mean paired "
     "difference in success against the first variant on the same observations, with a 95 % "
-    "half-width (Student's t, rounds as units). See `benchmarks/studies/nerf_cloud_stride.py`."
+    "interval (paired over rounds, `statistics.paired_ratio_difference`). "
+    "See `benchmarks/studies/nerf_cloud_stride.py`."
 )
 
 
@@ -291,7 +303,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     rows = summarize(ours)
     title = f"NeRF cloud density: {args.method}'s grasps at each pixel stride of its cloud"
-    path = write_results(args.name, rows, title, args.results, NOTES)
+    # The machine that measured the observations' seconds, not the one that tables them.
+    machines = sorted({line.get("machine", "not recorded") for line in ours})
+    path = write_results(args.name, rows, title, args.results, NOTES, machine="; ".join(machines))
     print(path.with_suffix(".md").read_text())
 
 

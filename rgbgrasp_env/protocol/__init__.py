@@ -43,8 +43,8 @@ Modules, one concern each:
 - `executors`: `run_tasks` in this process, in spawned processes, or on Ray actors;
 - `progress`: the tqdm bar and the line per finished round;
 - `benchmark`: `run_benchmark(config, run_dir, workers, max_rounds, backend, report)`;
-- `statistics`: SR / DR with 95 % half-widths (`summarize`), paired differences on the same
-  scenes (`paired_comparisons`), how decisions ended (`outcomes`);
+- `statistics`: SR / DR with 95 % intervals inside [0, 1] (`summarize`), paired differences
+  on the same scenes (`paired_comparisons`), how decisions ended (`outcomes`);
 - `replay`: `replay_round` (the logged actions through `play_round`, each step checked against
   its line), `replay_to` (the state before a logged decision);
 - `diagnosis`: logged grasps against the true surfaces (`diagnose_runs`, `summarize_diagnoses`).

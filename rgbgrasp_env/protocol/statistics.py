@@ -1,13 +1,17 @@
 """The figures of committed rounds: success and declutter rates per cell with their 95 %
-half-widths over rounds, paired differences on the same seeded scenes, and how decisions ended.
+intervals over rounds, paired differences on the same seeded scenes, and how decisions ended.
 
 Definitions, pooled over the rounds of a cell (VGN / GraspNeRF protocol):
 - SR = successful grasps / executed grasps (a "no grasp" decision is not an attempt);
 - DR = objects removed / objects placed;
-- CI95: t x the standard error of the ratio estimator with rounds as the independent units,
-  se = sqrt(sum_i (y_i - R x_i)^2 / (n (n - 1))) / mean(x), for R = sum y / sum x, and t the
-  97.5 % quantile of Student's t with n - 1 degrees of freedom (2.45 for 7 rounds, 2.09 for 20:
-  a normal 1.96 would be too narrow at the rounds a CPU affords);
+- CI95: a 95 % interval [lower, upper] that stays inside [0, 1] at any number of rounds. The
+  rounds are the independent units (a round's grasps share its scene): the ratio estimator's
+  variance over rounds, var(R) = sum_i (y_i - R x_i)^2 / (n (n - 1) mean(x)^2) for
+  R = sum y / sum x, gives an effective number of trials R (1 - R) / var(R), and Wilson's score
+  interval is taken on it, shrunk by (1.96 / t_{n-1})^2 (Korn and Graubard's interval for
+  clustered proportions: Student's t for the few rounds a CPU affords). Paired differences take
+  the two rates' intervals and the correlation of their rounds (Newcombe's square-and-add,
+  MOVER), so they stay inside [-1, 1]; one is significant when its interval excludes 0;
 - depth RMSE: mean over the cell's reconstructions of each one's RMSE (metres);
 - reconstruct_s (reconstruction and its point cloud) and detect_s: means per decision.
 
@@ -30,7 +34,30 @@ CellKey = tuple[str, str, str, str]
 """(method, scene, materials, trajectory)."""
 
 
-# -- ratio estimators ---------------------------------------------------------------------------
+# -- intervals ----------------------------------------------------------------------------------
+
+Interval = tuple[float, float]
+"""A 95 % confidence interval (lower, upper) of a rate in [0, 1] or of a difference in [-1, 1]."""
+
+Z975 = float(scipy.stats.norm.ppf(0.975))
+
+
+def wilson_interval(rate: float, n: float, z: float = Z975) -> Interval:
+    """Wilson's score interval of a proportion `rate` observed on `n` (possibly effective, not
+    whole) independent trials; inside [0, 1] for any n > 0."""
+    if n <= 0:
+        return (0.0, 1.0)
+    z2n = z * z / n
+    centre = (rate + z2n / 2) / (1 + z2n)
+    half = z * math.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z2n)
+    # Exact at the ends (rate 0 or 1 is a bound), whatever the rounding.
+    return (max(0.0, min(rate, centre - half)), min(1.0, max(rate, centre + half)))
+
+
+def proportion_ci95(successes: int, trials: int) -> Interval | None:
+    """Wilson's 95 % interval of successes / trials over independent trials (e.g. one decision
+    per frozen state); None without trials."""
+    return None if trials <= 0 else wilson_interval(successes / trials, trials)
 
 
 def _linearised_ratio(pairs: Sequence[tuple[float, float]]) -> tuple[float, list[float]] | None:
@@ -45,38 +72,99 @@ def _linearised_ratio(pairs: Sequence[tuple[float, float]]) -> tuple[float, list
     return ratio, [(y - ratio * x) / mean_x for y, x in pairs]
 
 
-def half_width95(contributions: Sequence[float]) -> float | None:
-    """t x the standard error sqrt(sum u^2 / (n (n - 1))) of the mean-zero contributions u of n
-    independent units, t the 97.5 % quantile of Student's t with n - 1 degrees of freedom;
-    None if n < 2."""
+def _clustered_interval(ratio: float, contributions: Sequence[float], trials: float) -> Interval:
+    """Korn and Graubard's interval of a proportion estimated over clusters (rounds of several
+    grasps): Wilson's interval on the effective number of trials R (1 - R) / var(R) (at most
+    the actual `trials`: clustering never adds information), shrunk by (z / t_{n-1})^2 so the
+    few clusters a CPU affords widen it as Student's t would."""
     n = len(contributions)
-    if n < 2:
-        return None
+    variance = sum(u * u for u in contributions) / (n * (n - 1))
+    spread = ratio * (1 - ratio)
+    effective = trials if variance <= 0 or spread <= 0 else min(trials, spread / variance)
     t975 = float(scipy.stats.t.ppf(0.975, n - 1))
-    return t975 * math.sqrt(sum(u * u for u in contributions) / (n * (n - 1)))
+    return wilson_interval(ratio, effective * (Z975 / t975) ** 2)
 
 
-def ratio_ci95(numerators: Sequence[float], denominators: Sequence[float]) -> float | None:
-    """95 % half-width of sum(num) / sum(den) with the pairs as independent units; None if n < 2."""
+def ratio_ci95(numerators: Sequence[float], denominators: Sequence[float]) -> Interval | None:
+    """95 % interval of the rate sum(num) / sum(den) (each num <= its den) with the pairs
+    (rounds) as the independent units (`_clustered_interval`); None below two units or without
+    denominators."""
     linearised = _linearised_ratio(list(zip(numerators, denominators, strict=True)))
-    return None if linearised is None else half_width95(linearised[1])
+    if linearised is None or len(numerators) < 2:
+        return None
+    return _clustered_interval(linearised[0], linearised[1], sum(denominators))
+
+
+def _correlation(u: Sequence[float], v: Sequence[float]) -> float:
+    """Pearson correlation of two mean-zero sequences; 0 where either does not vary."""
+    suu, svv = sum(x * x for x in u), sum(y * y for y in v)
+    if suu <= 0 or svv <= 0:
+        return 0.0
+    return max(-1.0, min(1.0, sum(x * y for x, y in zip(u, v, strict=True)) / math.sqrt(suu * svv)))
+
+
+def mover_difference(
+    a: float, interval_a: Interval, b: float, interval_b: Interval, correlation: float
+) -> Interval:
+    """Interval of the difference a - b of two correlated proportions from their own intervals
+    (Newcombe's square-and-add, the MOVER of Zou and Donner, with the correlation of the paired
+    estimates); inside [-1, 1] whenever both intervals are inside [0, 1]."""
+    (la, ua), (lb, ub) = interval_a, interval_b
+    d = a - b
+    lower = math.sqrt(
+        max(0.0, (a - la) ** 2 - 2 * correlation * (a - la) * (ub - b) + (ub - b) ** 2)
+    )
+    upper = math.sqrt(
+        max(0.0, (ua - a) ** 2 - 2 * correlation * (ua - a) * (b - lb) + (b - lb) ** 2)
+    )
+    return (max(-1.0, d - lower), min(1.0, d + upper))
 
 
 def paired_ratio_difference(
     a: Sequence[tuple[float, float]], b: Sequence[tuple[float, float]]
-) -> tuple[float | None, float | None]:
+) -> tuple[float | None, Interval | None]:
     """sum(y_a) / sum(x_a) - sum(y_b) / sum(x_b) over paired rounds [(y, x), ...] (round i of
-    `a` played the scene of round i of `b`), and its 95 % half-width with the pairs as the
-    independent units: pair i contributes the difference of its two linearised contributions
-    (`ratio_ci95`'s), so the variance the two share through the scene drops out. (None, None)
-    without denominators, a None half-width below two pairs."""
+    `a` played the scene of round i of `b`), and its 95 % interval: `mover_difference` of the
+    two rates' `ratio_ci95` intervals with the correlation of the rounds' linearised
+    contributions, so the variance the two share through the scene drops out. (None, None)
+    without denominators, a None interval below two pairs."""
     if len(a) != len(b):
         raise ValueError(f"paired rounds differ in number: {len(a)} and {len(b)}")
     linear_a, linear_b = _linearised_ratio(a), _linearised_ratio(b)
     if linear_a is None or linear_b is None:
         return None, None
     (ra, ua), (rb, ub) = linear_a, linear_b
-    return ra - rb, half_width95([x - y for x, y in zip(ua, ub, strict=True)])
+    if len(a) < 2:
+        return ra - rb, None
+    interval_a = _clustered_interval(ra, ua, sum(x for _, x in a))
+    interval_b = _clustered_interval(rb, ub, sum(x for _, x in b))
+    return ra - rb, mover_difference(ra, interval_a, rb, interval_b, _correlation(ua, ub))
+
+
+def paired_proportion_difference(
+    a: Sequence[bool], b: Sequence[bool]
+) -> tuple[float | None, Interval | None]:
+    """mean(a) - mean(b) of paired successes (item i of both on the same unit, e.g. two
+    methods' decisions on one frozen state) and its 95 % interval: `mover_difference` of the
+    two Wilson intervals with the phi correlation of the pairs. (None, None) without pairs."""
+    if len(a) != len(b):
+        raise ValueError(f"paired outcomes differ in number: {len(a)} and {len(b)}")
+    n = len(a)
+    if n == 0:
+        return None, None
+    pa, pb = sum(map(bool, a)) / n, sum(map(bool, b)) / n
+    phi = _correlation([x - pa for x in map(bool, a)], [y - pb for y in map(bool, b)])
+    return pa - pb, mover_difference(pa, wilson_interval(pa, n), pb, wilson_interval(pb, n), phi)
+
+
+def round_interval(interval: Interval | None) -> list[float] | None:
+    """An interval as a JSON pair rounded to 1e-4."""
+    return None if interval is None else [round(interval[0], 4), round(interval[1], 4)]
+
+
+def excludes_zero(interval: Sequence[float] | None) -> bool:
+    """Whether a difference's interval lies wholly on one side of zero (significant at 95 %)."""
+    return interval is not None and (interval[0] > 0 or interval[1] < 0)
 
 
 # -- view ranges --------------------------------------------------------------------------------
@@ -167,10 +255,10 @@ def summarize(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
                 "declutter_rate": round4(
                     sum(r["removed"] for r in rs) / max(sum(r["objects"] for r in rs), 1)
                 ),
-                "success_rate_ci95": round4(
+                "success_rate_ci95": round_interval(
                     ratio_ci95([r["successes"] for r in rs], [r["attempts"] for r in rs])
                 ),
-                "declutter_rate_ci95": round4(
+                "declutter_rate_ci95": round_interval(
                     ratio_ci95([r["removed"] for r in rs], [r["objects"] for r in rs])
                 ),
                 "depth_rmse_m": round4(_mean(rmses)),
@@ -186,7 +274,7 @@ def paired_comparisons(rounds: Sequence[dict], reference: str = "rgbgrasp") -> l
     """Differences a - b in SR and DR between cells that played the same scenes, paired by
     scene seed: `reference` against every other method on the same scene, materials and
     trajectory; and, per method, each circular view range against the widest one run. A
-    difference is significant at 95 % when its magnitude exceeds its half-width."""
+    difference is significant at 95 % when its interval excludes 0 (`excludes_zero`)."""
     cells: dict[CellKey, dict[int, dict]] = {}
     for r in rounds:
         cells.setdefault(round_key(r)[:4], {})[int(r["seed"])] = r
@@ -228,7 +316,7 @@ def paired_comparisons(rounds: Sequence[dict], reference: str = "rgbgrasp") -> l
             diff, ci95 = paired_ratio_difference(
                 [(r[num], r[den]) for r in ra], [(r[num], r[den]) for r in rb]
             )
-            row[f"{rate}_diff"], row[f"{rate}_diff_ci95"] = round4(diff), round4(ci95)
+            row[f"{rate}_diff"], row[f"{rate}_diff_ci95"] = round4(diff), round_interval(ci95)
         rows.append(row)
     rows.sort(
         key=lambda r: (

@@ -90,6 +90,21 @@ def test_run_directories_are_read_and_tabled_as_a_hand_computation(tmp_path: Pat
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in plots)
 
 
+def test_two_rounds_give_intervals_inside_the_possible_range(tmp_path: Path):
+    # Two rounds that disagree widely: a t half-width would pass both ends of [0, 1].
+    rounds = [_round("a", 0, 5, 1, 5, 1), _round("a", 1, 5, 5, 5, 5)]
+    rounds += [_round("b", 0, 5, 5, 5, 5), _round("b", 1, 5, 0, 5, 0)]
+    rows = summarize(rounds, [])
+    for row in rows:
+        for rate in ("success_rate", "declutter_rate"):
+            lower, upper = row[f"{rate}_ci95"]
+            assert 0.0 <= lower <= row[rate] <= upper <= 1.0
+    (paired,) = paired_comparisons(rounds, reference="a")
+    for rate in ("success_rate", "declutter_rate"):
+        lower, upper = paired[f"{rate}_diff_ci95"]
+        assert -1.0 <= lower <= paired[f"{rate}_diff"] <= upper <= 1.0
+
+
 def _view_range_rounds() -> list[dict]:
     rounds = []
     for trajectory, degrees in (

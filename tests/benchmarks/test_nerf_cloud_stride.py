@@ -12,6 +12,7 @@ import pytest
 
 from benchmarks.clutter_removal import benchmark_config, run_benchmark
 from benchmarks.studies.nerf_cloud_stride import main, parse_cell, summarize
+from rgbgrasp_env.protocol.statistics import paired_ratio_difference
 
 
 def _variant(outcome: str, kind: str | None, points: int) -> dict:
@@ -58,10 +59,11 @@ def test_summary_pairs_the_strides_with_the_rounds_as_units():
     assert sparse["failed_hand_hits_object"] == 0.25 and sparse["no_grasp"] == 0.25
     assert dense["failed_hand_hits_object"] == 0.25 and dense["no_grasp"] == 0.0
     assert sparse["num_points"] == round((100 + 300 + 0 + 300) / 4)
-    # Paired differences 1, 0 (round 0) and 1, -1 (round 1): 1 / 4 overall; the per-round
-    # contributions (sum - 0.25 * 2) / 2 are +-0.25, and t(0.975, 1) = 12.7062.
+    # Paired differences 1, 0 (round 0) and 1, -1 (round 1): 1 / 4 overall, with the rounds
+    # as the units of the paired interval.
     assert dense["success_vs_stride_4"] == 0.25
-    assert dense["success_diff_ci95"] == pytest.approx(12.7062 * (0.125 / 2) ** 0.5, abs=1e-3)
+    _, expected = paired_ratio_difference([(2, 2), (1, 2)], [(1, 2), (1, 2)])
+    assert dense["success_diff_ci95"] == pytest.approx(expected, abs=1e-4)
     assert "success_vs_stride_4" not in sparse
 
 

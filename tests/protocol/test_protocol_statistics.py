@@ -1,5 +1,5 @@
 """The protocol's statistics against hand computations: SR / DR with their ratio-estimator
-half-widths, paired differences on the same scenes, and view ranges read from the records."""
+intervals inside [0, 1], paired differences on the same scenes, and view ranges read from the records."""
 
 from __future__ import annotations
 
@@ -8,8 +8,14 @@ import pytest
 from rgbgrasp_env.protocol.statistics import (
     outcomes,
     paired_comparisons,
+    Z975,
+    excludes_zero,
+    mover_difference,
+    paired_proportion_difference,
     paired_ratio_difference,
+    proportion_ci95,
     ratio_ci95,
+    wilson_interval,
     summarize,
     view_ranges,
 )
@@ -44,7 +50,19 @@ def decision(method, index, outcome, rmse, detect_s, attempt=0, reason=""):
     }
 
 
-def test_rates_and_half_widths_match_a_hand_computation():
+def test_wilson_interval_matches_published_values_and_stays_in_the_unit_interval():
+    # Wilson's score interval for 9 of 10 and 0 of 10 (Newcombe 1998, Table I's method 3).
+    assert wilson_interval(0.9, 10) == pytest.approx((0.5958, 0.9821), abs=1e-4)
+    assert wilson_interval(0.0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert proportion_ci95(9, 10) == pytest.approx(wilson_interval(0.9, 10))
+    assert proportion_ci95(0, 0) is None
+    for rate in (0.0, 0.3, 1.0):
+        for n in (0.01, 1, 2, 1000):
+            lower, upper = wilson_interval(rate, n)
+            assert 0.0 <= lower <= rate <= upper <= 1.0
+
+
+def test_rates_and_intervals_match_a_hand_computation():
     rounds = [round_line("m", 0, 5, 4, 5, 4), round_line("m", 1, 5, 2, 3, 2)]
     attempts = [
         decision("m", 0, "success", 0.010, 0.2),
@@ -55,13 +73,19 @@ def test_rates_and_half_widths_match_a_hand_computation():
     # SR = (4 + 2) / (5 + 3); DR = (4 + 2) / (5 + 5).
     assert row["rounds"] == 2 and row["attempts"] == 8
     assert row["success_rate"] == 0.75 and row["declutter_rate"] == 0.6
-    # Ratio-estimator CI over rounds: residuals 4 - 0.75 * 5 and 2 - 0.75 * 3 = +-0.25,
-    # se = sqrt(0.125 / (2 * 1)) / 4 = 0.0625, CI95 = t(0.975, 1 degree of freedom) * se.
-    assert row["success_rate_ci95"] == pytest.approx(T975_ONE_DOF * 0.0625, abs=1e-4)
+    # Ratio estimator over rounds: residuals 4 - 0.75 * 5 and 2 - 0.75 * 3 = +-0.25, so
+    # var(R) = (0.25 / 4)^2 = 0.0039 and 0.75 * 0.25 / var = 48 effective trials, capped at the
+    # 8 executed; Wilson's interval on 8 (1.96 / t(0.975, 1 dof))^2 of them.
+    expected = wilson_interval(0.75, 8 * (Z975 / T975_ONE_DOF) ** 2)
+    assert row["success_rate_ci95"] == pytest.approx(expected, abs=1e-4)
+    assert 0.0 <= row["success_rate_ci95"][0] < 0.75 < row["success_rate_ci95"][1] <= 1.0
     assert row["depth_rmse_m"] == pytest.approx(0.02)
     assert row["reconstruct_s"] == pytest.approx(1.5) and row["detect_s"] == pytest.approx(0.3)
     assert ratio_ci95([1.0], [2.0]) is None
-    assert ratio_ci95([1.0, 1.0], [2.0, 2.0]) == pytest.approx(0.0)
+    # No spread over rounds: Wilson's interval on the trials themselves, t-shrunk.
+    assert ratio_ci95([1.0, 1.0], [2.0, 2.0]) == pytest.approx(
+        wilson_interval(0.5, 4 * (Z975 / T975_ONE_DOF) ** 2)
+    )
 
     first, later = outcomes(attempts)
     assert (first["decisions"], first["count"]) == ("first", 2)
@@ -81,18 +105,41 @@ def test_paired_differences_match_a_hand_computation():
     ]
     (row,) = paired_comparisons(rounds)
     assert (row["a_method"], row["b_method"], row["paired_rounds"]) == ("rgbgrasp", "rgbd-fused", 2)
-    # SR 6/8 - 6/9; contributions (4 - 0.75 * 5) / 4 - (3 - 6/9 * 5) / 4.5 = 0.13657 and its
-    # negative, so se = sqrt(2 * 0.13657^2 / 2) = 0.13657.
+    # SR 6/8 - 6/9: the MOVER of the two rates' own intervals with their rounds' correlation.
+    sr_a, sr_b = ratio_ci95([4, 2], [5, 3]), ratio_ci95([3, 3], [5, 4])
+    # Contributions (4 - 0.75 * 5) / 4 = 0.0625 and -0.0625; (3 - 6/9 * 5) / 4.5 = -0.0741 and
+    # 0.0741: perfectly anti-correlated.
+    expected = mover_difference(0.75, sr_a, 6 / 9, sr_b, -1.0)
     assert row["success_rate_diff"] == pytest.approx(0.75 - 6 / 9, abs=1e-4)
-    assert row["success_rate_diff_ci95"] == pytest.approx(T975_ONE_DOF * 0.136574, abs=1e-4)
-    # DR 7/10 - 6/10; contributions (4 - 3.5) / 5 - (3 - 3) / 5 = 0.1 and -0.1.
+    assert row["success_rate_diff_ci95"] == pytest.approx(expected, abs=1e-4)
+    # With correlation -1 the MOVER is the difference of the far ends: [l_a - u_b, u_a - l_b].
+    assert expected == pytest.approx((sr_a[0] - sr_b[1], sr_a[1] - sr_b[0]))
+    # DR 7/10 - 6/10.
     assert row["declutter_rate_diff"] == pytest.approx(0.1, abs=1e-4)
-    assert row["declutter_rate_diff_ci95"] == pytest.approx(T975_ONE_DOF * 0.1, abs=1e-4)
-    assert paired_ratio_difference([(1, 2), (3, 4)], [(1, 2), (3, 4)]) == (0.0, 0.0)
+    lower, upper = row["declutter_rate_diff_ci95"]
+    assert -1.0 <= lower < 0.1 < upper <= 1.0
+    assert not excludes_zero(row["declutter_rate_diff_ci95"])
+    diff, interval = paired_ratio_difference([(1, 2), (3, 4)], [(1, 2), (3, 4)])
+    assert diff == 0.0 and interval[0] <= 0.0 <= interval[1]
     assert paired_ratio_difference([(1, 2)], [(0, 2)]) == (0.5, None)
     assert paired_ratio_difference([], []) == (None, None)
     with pytest.raises(ValueError, match="differ in number"):
         paired_ratio_difference([(1, 2)], [])
+
+
+def test_paired_proportion_difference_uses_the_pairs_correlation():
+    a = [1, 1, 0, 1, 1, 0, 1, 1, 1, 1]
+    b = [1, 0, 0, 1, 0, 0, 1, 1, 0, 1]
+    diff, (lower, upper) = paired_proportion_difference(a, b)
+    assert diff == pytest.approx(0.3)
+    # Positively correlated pairs (b succeeds only where a does) give a narrower interval than
+    # the same rates would unpaired.
+    _, (lower0, upper0) = paired_proportion_difference(a, list(reversed(b)))
+    assert lower > lower0 and upper - lower < upper0 - lower0
+    assert excludes_zero((lower, upper))
+    assert paired_proportion_difference([], []) == (None, None)
+    with pytest.raises(ValueError, match="differ in number"):
+        paired_proportion_difference([1], [])
 
 
 def circular_rounds(degrees, recorded=True, method="instant-ngp"):
