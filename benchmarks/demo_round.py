@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 
 from benchmarks.clutter_removal import benchmark_config
-from rgbgrasp_env.export import export_observation
+from rgbgrasp_env.export import export_observation, hand_name_of
 from rgbgrasp_env.protocol import (
     MissingRoundError,
     ProtocolConfig,
@@ -51,7 +51,7 @@ from rgbgrasp_env.protocol import (
 from rgbgrasp_env.protocol.records import attempt_lines
 from rgbgrasp_task.frames import look_at, project
 from rgbgrasp_task.grasp import parse_action
-from rgbgrasp_task.hand import SIMULATED_PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand import HandGeometry
 from rgbgrasp_task.policy import Decision
 from rgbgrasp_task.rotations import pose_from_position_quaternion
 
@@ -134,10 +134,12 @@ class DrawSteps:
         self,
         env: Any,
         out: Path,
-        hand: HandGeometry = SIMULATED_PANDA_HAND,
+        hand: HandGeometry | None = None,
         export: Path | None = None,
     ) -> None:
-        self.env, self.out, self.hand = env, out, hand
+        self.env, self.out = env, out
+        self.hand = env.unwrapped.hand if hand is None else hand
+        """The hand drawn on the close views: the environment's unless given."""
         self.export = export
         """Where each attempt's observation goes as a nerfstudio folder (None: nowhere)."""
         self.step = 0
@@ -149,7 +151,13 @@ class DrawSteps:
         cv2.imwrite(str(self.out / f"attempt_{k}_views.png"), image_grid(obs["rgb"])[..., ::-1])
         if self.export is not None:
             folder = self.export / f"attempt_{k}"
-            export_observation(obs, info, folder, workspace=self.env.unwrapped.workspace)
+            export_observation(
+                obs,
+                info,
+                folder,
+                workspace=self.env.unwrapped.workspace,
+                hand_name=hand_name_of(self.env.unwrapped.hand),
+            )
         pose, width, no_grasp = parse_action(decision.action)
         self._pending = None
         if not no_grasp:
@@ -185,7 +193,7 @@ def play_live(
     name, scene, materials, trajectory = cell
     env = make_env(config, scene, materials, trajectory, render_mode="rgb_array")
     try:
-        policy = config.policy(name).build(env.unwrapped.workspace)
+        policy = config.policy(name).build(env.unwrapped.workspace, env.unwrapped.hand)
         observer = DrawSteps(env, out, export=export)
         result = play_round(
             env, policy, config.seed, observer=observer, rmse_stride=config.rmse_stride

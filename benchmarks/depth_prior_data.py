@@ -2,7 +2,7 @@
 `rgbgrasp_agent.depth_prior.dataset`): environment scenes, or the agent's procedural scenes.
 
 Two sources:
-- `env`: scenes of the clutter-removal environment (`RGBGrasp/Pile-v0`, `RGBGrasp/Packed-v0`)
+- `env`: scenes of the clutter-removal environment (`RGBGrasp/Pile-v1`, `RGBGrasp/Packed-v1`)
   with the objects of one split, every material, the wrist-camera views of the trajectory families,
   plus random camera poses around the workspace rendered with `render_views`. This is what the
   shipped prior is trained on (train split) and evaluated on (test split).
@@ -63,7 +63,7 @@ class DatasetConfig:
     """Object counts, one drawn per shard (env source)."""
     materials: tuple[str, ...] = ("mixed", "diffuse", "specular", "transparent")
     """Material settings, cycled over the shards (env source) or scenes (synthetic source)."""
-    scene_kinds: tuple[str, ...] = ("RGBGrasp/Pile-v0", "RGBGrasp/Packed-v0")
+    scene_kinds: tuple[str, ...] = ("RGBGrasp/Pile-v1", "RGBGrasp/Packed-v1")
     """Environment ids, cycled over the shards (env source)."""
     trajectories: tuple[str, ...] = (
         "approach",

@@ -39,7 +39,7 @@ class FirstSteps:
 
 def time_scene(scene: str, rounds: int, sensor_depth: bool) -> dict:
     env = gym.make(
-        f"RGBGrasp/{scene.capitalize()}-v0", materials="mixed", sensor_depth=sensor_depth
+        f"RGBGrasp/{scene.capitalize()}-v1", materials="mixed", sensor_depth=sensor_depth
     )
     oracle = TopDownOracle(env)
     resets, captures, grasps = [], [], []

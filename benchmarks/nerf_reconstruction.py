@@ -241,7 +241,7 @@ def main() -> None:
                 acc: dict[str, list[dict]] = {p: [] for p in args.presets.split(",")}
                 for seed in range(args.scenes):
                     if args.source == "env":
-                        env_id = "RGBGrasp/Pile-v0" if kind == "pile" else "RGBGrasp/Packed-v0"
+                        env_id = "RGBGrasp/Pile-v1" if kind == "pile" else "RGBGrasp/Packed-v1"
                         views, depth, ws = env_scene(
                             env_id, seed, traj, materials, (args.height, args.width)
                         )

@@ -1,11 +1,12 @@
 """Validate grasp physics: ground-truth top-down grasps on isolated test-split objects.
 
-    python -m benchmarks.oracle_grasps [--seeds 30] [--robot panda]
+    python -m benchmarks.oracle_grasps [--seeds 30] [--robot panda] [--fingers franka ...]
 
 Each seed places one object of the procedural test split (packed placement: upright, then
 settled) and executes the oracle's grasp (`rgbgrasp_env.oracle_grasps.top_down_grasp`: from the
-true mesh and pose, straight down, across the narrowest direction that fits the hand).
-Writes `results/oracle_grasps.{json,md}` with one row per material mode.
+true mesh and pose, straight down, across the narrowest direction that fits the hand of the
+chosen `--fingers`, `rgbgrasp_env.robot.FINGER_MODELS`).
+Writes `results/oracle_grasps.{json,md}` with one row per finger model and material mode.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import write_results
 from rgbgrasp_env.oracle_grasps import TopDownOracle
 from rgbgrasp_env.protocol.round_loop import play_round
+from rgbgrasp_env.robot import DEFAULT_FINGERS, FINGER_MODELS
 
 
 class OneGrasp:
@@ -36,9 +38,14 @@ class OneGrasp:
         return False
 
 
-def run(materials: str, seeds: int, robot: str) -> dict:
+def run(materials: str, seeds: int, robot: str, fingers: str = DEFAULT_FINGERS) -> dict:
     env = gym.make(
-        "RGBGrasp/Packed-v0", materials=materials, num_objects=1, num_views=1, robot=robot
+        "RGBGrasp/Packed-v1",
+        materials=materials,
+        num_objects=1,
+        num_views=1,
+        robot=robot,
+        fingers=fingers,
     )
     oracle = TopDownOracle(env)
     successes, reasons = 0, collections.Counter()
@@ -58,6 +65,7 @@ def run(materials: str, seeds: int, robot: str) -> dict:
         "objects": "test-split isolated",
         "materials": materials,
         "robot": robot,
+        "fingers": fingers,
         "attempts": seeds,
         "success_rate": successes / seeds,
         "failures": dict(reasons),
@@ -69,8 +77,16 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--robot", default="panda", choices=["panda", "flying"])
     parser.add_argument("--materials", nargs="+", default=["diffuse"])
+    parser.add_argument(
+        "--fingers",
+        nargs="+",
+        default=[DEFAULT_FINGERS],
+        choices=FINGER_MODELS,
+        help="the Panda's fingers: the real Franka Hand's, gymnasium-robotics' 1.75x ones, or "
+        "both (a row each)",
+    )
     args = parser.parse_args()
-    rows = [run(m, args.seeds, args.robot) for m in args.materials]
+    rows = [run(m, args.seeds, args.robot, f) for f in args.fingers for m in args.materials]
     for row in rows:
         print(row)
     write_results("oracle_grasps", rows, "Oracle grasps on isolated test-split objects")

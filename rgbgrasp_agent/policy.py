@@ -17,13 +17,14 @@ A method is a named recipe (`Method`: reconstructor, detector, selection rule, t
 
 Every agent is a policy of the evaluation protocol (`rgbgrasp_task.policy`: `reset()`,
 `act(obs, info)`, and `decide(obs, info)` for the records). Give it the hand that executes the
-grasps: in this project's simulator that is `env.unwrapped.hand` (`SIMULATED_PANDA_HAND`)::
+grasps: in this project's simulator that is `env.unwrapped.hand` (`PANDA_HAND`, the real Franka
+Hand, unless the environment was made with `fingers="gymnasium-robotics"`)::
 
     import gymnasium as gym
     import rgbgrasp_env
     from rgbgrasp_agent.policy import make_agent
 
-    env = gym.make("RGBGrasp/Pile-v0", sensor_depth=True)   # the RGB-D baselines need it
+    env = gym.make("RGBGrasp/Pile-v1", sensor_depth=True)   # the RGB-D baselines need it
     agent = make_agent("rgbd-fused", env.unwrapped.workspace, hand=env.unwrapped.hand)
     obs, info = env.reset(seed=0)
     agent.reset()          # a new round (a warm-started NeRF forgets the last one)
@@ -84,7 +85,7 @@ import numpy as np
 from rgbgrasp_agent.grasping import GraspDetector, PointCloud, SceneEstimate, make_detector
 from rgbgrasp_agent.reconstruction import Reconstruction, Reconstructor, make_reconstructor
 from rgbgrasp_task.grasp import Grasp, grasp_action, no_grasp_action
-from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand import PANDA_HAND, HandGeometry
 from rgbgrasp_task.policy import Decision
 from rgbgrasp_task.registry import Registry
 from rgbgrasp_task.workspace import Workspace, WorkspaceLike
@@ -136,7 +137,7 @@ class Plan(Decision):
 
 
 class GraspingAgent:
-    """Reconstruct -> scene estimate -> detect -> select: a policy for `RGBGrasp/*-v0`.
+    """Reconstruct -> scene estimate -> detect -> select: a policy for `RGBGrasp/*-v1`.
 
     Args:
         reconstructor: views -> `Reconstruction` (a `Reconstructor`).
@@ -263,10 +264,10 @@ class VectorAgents:
     it and ignores its action, so pass that step's `ended` and the agent of such a
     sub-environment is reset instead of planning::
 
-        envs = gym.make_vec("RGBGrasp/Pile-v0", num_envs=2, sensor_depth=True)
+        envs = gym.make_vec("RGBGrasp/Pile-v1", num_envs=2, sensor_depth=True)
         workspace = rgbgrasp_env.Workspace()  # the environments' default
         agents = VectorAgents([
-            make_agent("rgbd-fused", workspace, hand=SIMULATED_PANDA_HAND) for _ in range(2)
+            make_agent("rgbd-fused", workspace, hand=PANDA_HAND) for _ in range(2)
         ])
         obs, info = envs.reset(seed=0)
         ended = np.zeros(2, bool)
@@ -494,13 +495,13 @@ def method_policy(
     select: str | None = None,
 ) -> GraspingAgent:
     """The benchmark's factory of the built-in agent (`rgbgrasp_agent.policy:method_policy`):
-    `make_agent` from JSON-able options, with this project's simulated hand unless `hand` is
-    given. The clutter-removal protocol calls it in every worker with the environment's
-    workspace."""
+    `make_agent` from JSON-able options, with the real Franka Hand (`PANDA_HAND`, the
+    environment's default fingers) unless `hand` is given. The clutter-removal protocol calls it
+    in every worker with the environment's workspace and hand (`env.unwrapped.hand`)."""
     return make_agent(
         method,
         workspace,
-        hand=SIMULATED_PANDA_HAND if hand is None else hand,
+        hand=PANDA_HAND if hand is None else hand,
         reconstructor=reconstructor,
         detector=detector,
         select=select,

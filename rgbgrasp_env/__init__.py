@@ -1,8 +1,10 @@
 """MuJoCo clutter-removal environments for RGBGrasp: a Franka Panda, a wrist RGB camera, piles
 and packed scenes of diffuse, specular and transparent objects.
 
-Importing the package registers `RGBGrasp/Pile-v0` and `RGBGrasp/Packed-v0`; the environment
-class `rgbgrasp_env.clutter_removal_env.ClutterRemovalEnv` documents everything.
+Importing the package registers `RGBGrasp/Pile-v1` and `RGBGrasp/Packed-v1` (the real Franka
+Hand's fingers) and, for runs logged before them, `RGBGrasp/Pile-v0` and `RGBGrasp/Packed-v0`
+(the same environment with the gymnasium-robotics model's 1.75x fingers); the environment class
+`rgbgrasp_env.clutter_removal_env.ClutterRemovalEnv` documents everything.
 """
 
 import os
@@ -26,7 +28,13 @@ from gymnasium.envs.registration import register  # noqa: E402
 from rgbgrasp_task.workspace import Workspace  # noqa: E402
 
 _ENTRY = "rgbgrasp_env.clutter_removal_env:ClutterRemovalEnv"
-register(id="RGBGrasp/Pile-v0", entry_point=_ENTRY, kwargs={"scene": "pile"})
-register(id="RGBGrasp/Packed-v0", entry_point=_ENTRY, kwargs={"scene": "packed"})
+for _scene in ("pile", "packed"):
+    _name = _scene.capitalize()
+    register(id=f"RGBGrasp/{_name}-v1", entry_point=_ENTRY, kwargs={"scene": _scene})
+    register(
+        id=f"RGBGrasp/{_name}-v0",
+        entry_point=_ENTRY,
+        kwargs={"scene": _scene, "fingers": "gymnasium-robotics"},
+    )
 
 __all__ = ["Workspace"]

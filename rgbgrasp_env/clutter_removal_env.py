@@ -25,7 +25,7 @@ from rgbgrasp_env.objects import (
     procedural_object_set,
 )
 from rgbgrasp_env.rendering import ProcessLocalRenderer, RenderedView, ViewRenderer
-from rgbgrasp_env.robot import HAND, HOME_Q, PandaIK
+from rgbgrasp_env.robot import DEFAULT_FINGERS, FINGER_MODELS, HOME_Q, PandaIK, finger_hand
 from rgbgrasp_env.robot_control import (
     ArmController,
     CaptureObstacles,
@@ -42,6 +42,7 @@ from rgbgrasp_env.scene import (
     generate_pile,
     settle,
 )
+from rgbgrasp_env.scene_state import ObjectStateError, check_object_state, set_object_state
 from rgbgrasp_env.trajectories import (
     CameraTrajectory,
     TrajectoryConfig,
@@ -191,6 +192,11 @@ class ClutterRemovalEnv(gym.Env):
       field of view (default 65, a D415 colour stream at 4:3);
     - `robot`: "panda" (the full arm, IK with mink) or "flying" (a free Panda hand, as VGN and
       GraspNeRF simulate); `show_robot_in_views`: draw the robot in the wrist views;
+    - `fingers`: "franka" (default: the real Franka Hand's fingers, 21 mm broad, tips 8.8 mm
+      beyond the TCP, `rgbgrasp_task.hand.PANDA_HAND`) or "gymnasium-robotics" (the model's
+      fingers as shipped, 1.75x longer and broader, `SIMULATED_PANDA_HAND`: what runs logged
+      before this argument used); `env.unwrapped.hand` is the chosen hand's record, what a
+      detector should plan with (`rgbgrasp_env.robot.FINGER_MODELS`);
     - `sensor_depth`: add simulated D415 depth to the observation; `sensor_config`;
     - `object_set`: "train" | "test" (the procedural split), a folder of .obj/.stl meshes, or
       a sequence of `ObjectMesh`; `workspace`; `render_mode`: "rgb_array" (overview camera);
@@ -225,7 +231,13 @@ class ClutterRemovalEnv(gym.Env):
       a scene holds fewer objects; info arrays are fresh copies; removed objects stay parked
       instead of falling forever; async vector envs no longer hang after the parent rendered;
       `no_grasp` other than 0 or 1 raises. User mesh folders are now scaled with
-      `mesh_fit="longest"` (6.5 cm); pass `mesh_fit="narrow"` for the former scenes.
+      `mesh_fit="longest"` (6.5 cm); pass `mesh_fit="narrow"` for the former scenes. v0 keeps
+      the gymnasium-robotics model's 1.75x fingers (`fingers="gymnasium-robotics"`), so runs
+      logged with it replay as they were.
+    - v1: the Panda has the real Franka Hand's fingers (`fingers="franka"`, the default; the
+      TCP is 9.6 mm nearer the flange, the wrist camera has not moved); the same scenes and
+      views as v0 for every seed. `reset(options={"object_poses", "object_present"})` restores
+      a logged scene state.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -252,6 +264,7 @@ class ClutterRemovalEnv(gym.Env):
         capture_clearance: float = CAPTURE_CLEARANCE_M,
         mesh_fit: str = "longest",
         mesh_fit_size: float | None = None,
+        fingers: str = DEFAULT_FINGERS,
     ) -> None:
         if scene not in SCENES:
             raise ValueError(f"unknown scene {scene!r}: use one of {SCENES}")
@@ -267,6 +280,8 @@ class ClutterRemovalEnv(gym.Env):
             raise ValueError(f"capture_clearance must be >= 0 metres, got {capture_clearance}")
         if mesh_fit not in MESH_FIT_MODES:
             raise ValueError(f"unknown mesh_fit {mesh_fit!r}: use one of {MESH_FIT_MODES}")
+        if fingers not in FINGER_MODELS:
+            raise ValueError(f"unknown fingers {fingers!r}: use one of {FINGER_MODELS}")
         # Fail early on a bad name or file; poses (a file read once) fix the number of views.
         trajectory, num_views = prepare_trajectory(
             trajectory, workspace, num_views, trajectory_config
@@ -277,9 +292,10 @@ class ClutterRemovalEnv(gym.Env):
         self.trajectory, self.num_views = trajectory, num_views
         self.robot_kind, self.sensor_depth = robot, sensor_depth
         self.workspace = workspace
-        self.hand = HAND
-        """The hand that executes the grasps (`rgbgrasp_task.hand.HandGeometry`): what a
-        detector should plan with."""
+        self.fingers = fingers
+        self.hand = finger_hand(fingers)
+        """The hand that executes the grasps (`rgbgrasp_task.hand.HandGeometry`) as the chosen
+        `fingers` build it: what a detector should plan with."""
         self.trajectory_config, self.sensor_config = trajectory_config, sensor_config
         self.grasp_config = grasp_config
         self.show_robot_in_views = show_robot_in_views
@@ -290,7 +306,7 @@ class ClutterRemovalEnv(gym.Env):
         height, width = image_size
         self.intrinsics = CameraIntrinsics.from_hfov(width, height, hfov_deg)
         self.object_set = _resolve_object_set(object_set, mesh_fit, mesh_fit_size)
-        self._ik = PandaIK() if robot == "panda" else None
+        self._ik = PandaIK(fingers=fingers) if robot == "panda" else None
 
         v, h, w = num_views, height, width
         obs_spaces: dict[str, spaces.Space] = {
@@ -304,7 +320,7 @@ class ClutterRemovalEnv(gym.Env):
         self.action_space = spaces.Dict(
             {
                 "grasp_pose": spaces.Box(-2.0, 2.0, (7,), np.float64),
-                "width": spaces.Box(0.0, HAND.max_width, (1,), np.float64),
+                "width": spaces.Box(0.0, self.hand.max_width, (1,), np.float64),
                 "no_grasp": spaces.Discrete(2),
             }
         )
@@ -319,6 +335,22 @@ class ClutterRemovalEnv(gym.Env):
     # -- Gymnasium API ---------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """A new round in the seeded scene. `options={"object_poses": (N, 7), "object_present":
+        (N,)}` (`rgbgrasp_env.scene_state`: position m + quaternion w-first, world frame; N =
+        `num_objects`) then puts the scene's objects in that state, at rest, before the capture;
+        the round's counts start there (`objects_at_start` = objects present). Bad options raise
+        `rgbgrasp_env.scene_state.ObjectStateError` (a ValueError)."""
+        state = None
+        if options:
+            unknown = set(options) - {"object_poses", "object_present"}
+            if unknown or len(options) != 2:
+                raise ObjectStateError(
+                    "reset options restore a scene state and take exactly 'object_poses' and "
+                    f"'object_present'; got {sorted(options)}"
+                )
+            state = check_object_state(
+                options["object_poses"], options["object_present"], self.num_objects
+            )
         super().reset(seed=seed)
         t0 = time.perf_counter()
         rng = self.np_random
@@ -329,6 +361,9 @@ class ClutterRemovalEnv(gym.Env):
         else:
             raise RuntimeError("could not generate a scene with an object in the workspace")
         world = self._world
+        if state is not None:
+            set_object_state(world, *state)
+            not_placed = {i: why for i, why in not_placed.items() if not world.present[i]}
         self._counts = {
             "objects_requested": self.num_objects,
             "objects_at_start": int(world.present.sum()),
@@ -485,6 +520,7 @@ class ClutterRemovalEnv(gym.Env):
             self.workspace,
             table_material(rng),
             self.intrinsics,
+            fingers=self.fingers,
         )
         world = self._world
         if self.robot_kind == "panda":
@@ -656,13 +692,13 @@ class ClutterRemovalEnv(gym.Env):
             return f"quaternion norm {norm:.4f} is not 1: not a rotation"
         if not self.workspace.contains(grasp_pose[:3], margin=0.05):
             return f"position {np.round(grasp_pose[:3], 3).tolist()} m is outside the workspace"
-        if not 0.0 <= width <= HAND.max_width:
-            return f"width {width:.4f} m is outside [0, {HAND.max_width}]"
+        if not 0.0 <= width <= self.hand.max_width:
+            return f"width {width:.4f} m is outside [0, {self.hand.max_width}]"
         return ""
 
     def _return_home(self) -> None:
         robot = self._robot
-        robot.command_gripper(HAND.max_width)
+        robot.command_gripper(self.hand.max_width)
         if isinstance(robot, ArmController):
             robot.move_joints(HOME_Q)
         else:

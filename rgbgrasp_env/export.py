@@ -38,13 +38,22 @@ import cv2
 import numpy as np
 
 from rgbgrasp_task.frames import gl_from_cv, nerfstudio_from_intrinsic_cv
+from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND, HandGeometry
 from rgbgrasp_task.workspace import Workspace, WorkspaceLike
 
 DEPTH_UNIT_SCALE = 0.001
 """Metres per unit of the depth PNGs (millimetres)."""
 HAND_NAMES = ("simulated", "panda")
-"""The hands `rgbgrasp_agent.from_images` knows by name: this project's simulated hand, the
-real Franka hand."""
+"""The hands `rgbgrasp_agent.from_images` knows by name: the environment's former 1.75x fingers
+(`SIMULATED_PANDA_HAND`), the real Franka hand (`PANDA_HAND`, the environment's default)."""
+
+
+def hand_name_of(hand: HandGeometry) -> str:
+    """The `HAND_NAMES` name of an environment's hand (`env.unwrapped.hand`)."""
+    names = {SIMULATED_PANDA_HAND: "simulated", PANDA_HAND: "panda"}
+    if hand not in names:
+        raise ValueError(f"no export name for the hand {hand}: use one of {HAND_NAMES}")
+    return names[hand]
 
 
 def depth_to_mm_png(depth_m: np.ndarray) -> np.ndarray:
@@ -59,7 +68,7 @@ def export_observation(
     folder: str | Path,
     *,
     workspace: WorkspaceLike,
-    hand_name: str = "simulated",
+    hand_name: str = "panda",
 ) -> Path:
     """Write `obs` (the environment's observation) into `folder` in nerfstudio's format, and the
     ground truth of `info` (when given) into `folder/ground_truth/`; returns the path of
@@ -72,8 +81,10 @@ def export_observation(
             `gt_object_poses`, ...), or None to write no ground truth.
         folder: created if needed; files already there are overwritten.
         workspace: the environment's workspace (`env.unwrapped.workspace`).
-        hand_name: the hand that executes grasps: "simulated" (this project's MuJoCo hand) or
-            "panda" (the real Franka hand).
+        hand_name: the hand that executes grasps: "panda" (the real Franka hand, which the
+            environment has by default) or "simulated" (the environment's former 1.75x fingers,
+            `fingers="gymnasium-robotics"`); `hand_name_of(env.unwrapped.hand)` names an
+            environment's.
     """
     if hand_name not in HAND_NAMES:
         raise ValueError(f"hand_name must be one of {HAND_NAMES}, got {hand_name!r}")

@@ -1,14 +1,25 @@
-"""The Franka Emika Panda: model composition, the wrist camera, the TCP, and inverse kinematics.
+"""The Franka Emika Panda: model composition, its fingers, the wrist camera, the TCP, and
+inverse kinematics.
 
-The arm and hand come unchanged from the Franka model that `gymnasium-robotics` ships (its
+The arm and hand come from the Franka model that `gymnasium-robotics` ships (its
 `kitchen_franka/franka_assets`, Apache-2.0, after Vikash Kumar's franka_sim). We compose it with
-`mujoco.MjSpec` and add, on its last link, only frames of our own: the TCP site and a wrist
-camera placed like a RealSense D415 on a Franka hand. Nothing in the original files is edited.
+`mujoco.MjSpec` and add, on its last link, frames of our own: the TCP site and a wrist camera
+placed like a RealSense D415 on a Franka hand. Nothing in the original files is edited; the
+fingers are chosen at composition time (`FINGER_MODELS`):
+
+- `"franka"` (the default): the real Franka Hand's fingers. The model scales its finger mesh
+  1.75x along x (breadth) and z (length) and sizes its finger collision capsules for that; we
+  set the mesh scale to 1 and replace the capsules by boxes fitted to the unscaled collision mesh
+  (`finger_collision_boxes`), so the fingers are 21 mm broad and reach 53.9 mm from the finger
+  body, as `rgbgrasp_task.hand.PANDA_HAND` says;
+- `"gymnasium-robotics"`: the model as shipped, 1.75x fingers (`SIMULATED_PANDA_HAND`), which
+  every run logged before the option existed used.
 
 Frames (metres): the TCP frame has z along the approach direction (out of the palm, between the
 fingers) and y along the finger closing direction; its origin lies between the finger pads,
-`HandGeometry.tip_z` short of the fingertips. The wrist camera frame is OpenCV
-(x right, y down, z forward) with its optical axis parallel to the TCP's z.
+`HandGeometry.tip_z` short of the fingertips, `HandGeometry.tcp_z_in_flange` along link7's z.
+The wrist camera frame is OpenCV (x right, y down, z forward) with its optical axis parallel to
+the TCP's z; it is fixed to the flange, so both finger models see the same views.
 """
 
 from __future__ import annotations
@@ -21,10 +32,11 @@ from pathlib import Path
 import mink
 import mujoco
 import numpy as np
+import trimesh
 
 from rgbgrasp_env.rotations import mat_to_quat, quat_to_mat
 from rgbgrasp_task.frames import gl_from_cv
-from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
+from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND, HandGeometry
 
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
@@ -36,25 +48,51 @@ CAMERA_NAME = "wrist_camera"
 CAMERA_SITE = "wrist_camera_cv"
 """A site at the wrist camera's pose with OpenCV axes, the frame IK aims."""
 
+FINGER_MODELS = ("franka", "gymnasium-robotics")
+"""The fingers the Panda can be built with: the real Franka Hand's, or gymnasium-robotics' 1.75x
+ones (the model as shipped)."""
+DEFAULT_FINGERS = "franka"
+FINGER_HANDS: dict[str, HandGeometry] = {
+    "franka": PANDA_HAND,
+    "gymnasium-robotics": SIMULATED_PANDA_HAND,
+}
+"""The hand record each finger model builds (what grasp planners must use with it)."""
+
+FLANGE_Z_IN_LINK7 = 0.107
+"""Where the flange (the hand's mounting face) lies along link7's z axis (m)."""
+FINGER_SLICE_M = 0.0045
+"""Longest slice of the finger mesh that one collision box covers, along the finger (m)."""
+_SHIPPED_FINGER_SCALE = (1.75, 1.0, 1.75)
+_FINGER_MESHES = ("finger_col", "finger_viz")
+
 # In the model, link7's frame has the hand 45 degrees about z; the TCP frame undoes that so its
 # y axis is the fingers' slide axis (the model's own `end_effector` site uses the same rotation).
 _TCP_QUAT_IN_FLANGE = np.array([np.cos(-np.pi / 8), 0.0, 0.0, np.sin(-np.pi / 8)])
 
 
-HAND = SIMULATED_PANDA_HAND
-"""The hand as this model builds it: gymnasium-robotics' finger meshes are 1.75x the real ones,
-so the fingers are longer and broader than the Franka Hand's (`rgbgrasp_task.hand`)."""
+def finger_hand(fingers: str) -> HandGeometry:
+    """The hand record of a finger model (`FINGER_MODELS`); ValueError for another name."""
+    check_fingers(fingers)
+    return FINGER_HANDS[fingers]
+
+
+def check_fingers(fingers: str) -> None:
+    """ValueError, naming the options, unless `fingers` is one of `FINGER_MODELS`."""
+    if fingers not in FINGER_MODELS:
+        raise ValueError(f"unknown fingers {fingers!r}: use one of {FINGER_MODELS}")
 
 
 @dataclass(frozen=True)
 class WristCameraMount:
-    """Pose of the wrist camera relative to the TCP (metres), like a D415 on a Franka hand.
+    """Pose of the wrist camera on the flange (metres), like a D415 on a Franka hand.
 
     A typical mount puts the camera on the side of the hand, just past the flange, with its
-    optical axis parallel to the fingers; image x is the TCP's x, image y the TCP's y.
+    optical axis parallel to the fingers; image x is the TCP's x, image y the TCP's y. The
+    offset is from the flange's centre along the TCP's axes, so changing the fingers (and with
+    them the TCP) does not move the camera.
     """
 
-    offset_in_tcp: tuple[float, float, float] = (0.065, 0.0, -0.09)
+    offset_from_flange: tuple[float, float, float] = (0.065, 0.0, 0.023)
 
 
 def gymnasium_robotics_franka_dir() -> Path:
@@ -72,8 +110,10 @@ def gymnasium_robotics_franka_dir() -> Path:
     return assets
 
 
-def panda_spec(with_actuators: bool = True) -> mujoco.MjSpec:
-    """A fresh MjSpec of the Panda (base at the world origin) plus our TCP site and wrist camera."""
+def panda_spec(with_actuators: bool = True, fingers: str = DEFAULT_FINGERS) -> mujoco.MjSpec:
+    """A fresh MjSpec of the Panda (base at the world origin) with the chosen fingers
+    (`FINGER_MODELS`), plus our TCP site (placed for those fingers) and wrist camera."""
+    hand = finger_hand(fingers)
     assets = gymnasium_robotics_franka_dir()
     actuators = f'<include file="{assets / "actuator.xml"}"/>' if with_actuators else ""
     xml = f"""
@@ -84,16 +124,97 @@ def panda_spec(with_actuators: bool = True) -> mujoco.MjSpec:
       {actuators}
     </mujoco>"""
     spec = mujoco.MjSpec.from_string(xml)
-    add_tool_frames(spec.body(FLANGE_BODY))
+    if fingers == "franka":
+        use_real_fingers(spec)
+    add_tool_frames(spec.body(FLANGE_BODY), hand)
     return spec
 
 
-def add_tool_frames(flange: mujoco.MjsBody, mount: WristCameraMount = WristCameraMount()) -> None:
-    """Add the TCP site, the wrist camera and its OpenCV-axes site to the flange body."""
-    tcp_pos = np.array([0.0, 0.0, HAND.tcp_z_in_flange])
+def use_real_fingers(spec: mujoco.MjSpec) -> None:
+    """Give the Panda of `spec` the Franka Hand's fingers: finger meshes at their real size, and
+    collision boxes fitted to the unscaled mesh in place of the shipped capsules.
+
+    The shipped capsules cannot follow: a capsule's radius sets its extent across and along the
+    finger alike, so shrinking x and z by 1/1.75 with the thickness (y, which the model does not
+    scale) kept is not a capsule. Boxes are: `finger_collision_boxes` slices the real mesh along
+    the finger and bounds each slice, so the boxes hold the mesh to within a slice's taper
+    (under 1.6 mm, on the outer face), keep its flat pad face at y = 0 (the fingers meet at
+    joint 0 and the opening is the joint sum, as with the shipped fingers) and reach its tip.
+    Several geoms per pad, as the capsules were, spread the contacts along it. The contact
+    parameters are the model's `panda_finger` class; the finger bodies' inertia stays the
+    model's (the kinematically held hand hardly feels it).
+    """
+    for name in _FINGER_MESHES:
+        mesh = spec.mesh(name)
+        if not np.allclose(mesh.scale, _SHIPPED_FINGER_SCALE):
+            raise RuntimeError(f"gymnasium-robotics' {name} is no longer scaled 1.75x: check it")
+        mesh.scale = [1.0, 1.0, 1.0]
+    default = spec.find_default("panda_finger")
+    boxes = finger_collision_boxes()
+    for body_name, side in zip(FINGER_BODIES, (1.0, -1.0), strict=True):
+        body = spec.body(body_name)
+        for geom in [g for g in body.geoms if g.contype or g.conaffinity]:
+            spec.delete(geom)
+        # The right finger is the left one turned half a turn about z (its mesh has quat 0 0 0 1).
+        for k, (centre, half) in enumerate(boxes):
+            body.add_geom(
+                default=default,
+                name=f"{body_name}_box{k}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=[side * centre[0], side * centre[1], centre[2]],
+                size=half,
+            )
+
+
+@cache
+def finger_collision_boxes(
+    slice_m: float = FINGER_SLICE_M,
+) -> tuple[tuple[tuple[float, float, float], tuple[float, float, float]], ...]:
+    """((centre, half sizes), ...) of boxes that together bound the real Franka finger, in the
+    left finger body's frame (metres; z along the finger from its base, y from the pad face
+    outwards): the axis-aligned bounds of equal slices, at most `slice_m` long, of the
+    collision mesh `meshes/collision/finger.stl` at scale 1.
+
+    A slice's bounds are those of the mesh's vertices inside it and of the points where its
+    edges cross the slice's two planes. The pad face is put at y = 0: the mesh's lies within
+    0.2 mm of it.
+    """
+    mesh = trimesh.load(gymnasium_robotics_franka_dir() / "meshes" / "collision" / "finger.stl")
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    a, b = vertices[mesh.edges_unique[:, 0]], vertices[mesh.edges_unique[:, 1]]
+    z_low, z_high = vertices[:, 2].min(), vertices[:, 2].max()
+    count = int(np.ceil((z_high - z_low) / slice_m))
+    planes = np.linspace(z_low, z_high, count + 1)
+
+    def crossings(z: float) -> np.ndarray:
+        rise = b[:, 2] - a[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (z - a[:, 2]) / rise
+        hit = (rise != 0) & (t >= 0) & (t <= 1)
+        return a[hit] + t[hit, None] * (b[hit] - a[hit])
+
+    boxes = []
+    for z0, z1 in zip(planes[:-1], planes[1:], strict=True):
+        inside = vertices[(vertices[:, 2] >= z0) & (vertices[:, 2] <= z1)]
+        points = np.vstack([inside, crossings(z0), crossings(z1)])
+        lower, upper = points.min(axis=0), points.max(axis=0)
+        lower[1] = 0.0
+        lower[2], upper[2] = z0, z1
+        centre, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+        boxes.append((tuple(centre.tolist()), tuple(half.tolist())))
+    return tuple(boxes)
+
+
+def add_tool_frames(
+    flange: mujoco.MjsBody, hand: HandGeometry, mount: WristCameraMount = WristCameraMount()
+) -> None:
+    """Add the TCP site (at `hand.tcp_z_in_flange`), the wrist camera and its OpenCV-axes site
+    to the flange body (link7)."""
+    tcp_pos = np.array([0.0, 0.0, hand.tcp_z_in_flange])
     R_flange_tcp = quat_to_mat(_TCP_QUAT_IN_FLANGE)
     flange.add_site(name=TCP_SITE, pos=tcp_pos, quat=_TCP_QUAT_IN_FLANGE, size=[0.005] * 3)
-    cam_pos = tcp_pos + R_flange_tcp @ np.asarray(mount.offset_in_tcp)
+    flange_pos = np.array([0.0, 0.0, FLANGE_Z_IN_LINK7])
+    cam_pos = flange_pos + R_flange_tcp @ np.asarray(mount.offset_from_flange)
     # Camera axes (OpenCV) equal the TCP axes; MuJoCo's camera looks down -z, so flip y and z.
     flange.add_site(
         name=CAMERA_SITE, pos=cam_pos, quat=_TCP_QUAT_IN_FLANGE, size=[0.005] * 3, group=5
@@ -134,11 +255,13 @@ Franka's by its link frames, so the usual ready pose does not apply literally.""
 
 
 class PandaIK:
-    """Inverse kinematics of the Panda arm for the TCP or the wrist camera, within joint limits."""
+    """Inverse kinematics of the Panda arm for the TCP or the wrist camera, within joint limits,
+    for the Panda with the given fingers (they place the TCP)."""
 
-    def __init__(self, config: IKConfig = IKConfig()) -> None:
+    def __init__(self, config: IKConfig = IKConfig(), fingers: str = DEFAULT_FINGERS) -> None:
         self.config = config
-        self.model = _ik_model()
+        self.fingers = fingers
+        self.model = _ik_model(fingers)
         self._configuration = mink.Configuration(self.model)
         self._limits = [mink.ConfigurationLimit(self.model)]
         self.lower = self.model.jnt_range[:7, 0].copy()
@@ -208,6 +331,5 @@ class PandaIK:
 
 
 @cache
-def _ik_model() -> mujoco.MjModel:
-    spec = panda_spec(with_actuators=False)
-    return spec.compile()
+def _ik_model(fingers: str) -> mujoco.MjModel:
+    return panda_spec(with_actuators=False, fingers=fingers).compile()

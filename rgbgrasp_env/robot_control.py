@@ -31,7 +31,6 @@ from rgbgrasp_env.robot import (
     FINGER_BODIES,
     FINGER_JOINTS,
     FLANGE_BODY,
-    HAND,
     HOME_Q,
     TCP_SITE,
     PandaIK,
@@ -129,6 +128,9 @@ class RobotController(ABC):
         self._camera = model.site(prefix + CAMERA_SITE).id
         finger_joints = [model.joint(prefix + j) for j in FINGER_JOINTS]
         self._finger_qpos = [j.qposadr[0] for j in finger_joints]
+        self.max_width = float(sum(j.range[1] for j in finger_joints))
+        """The widest opening between the finger pads (m): the sum of the finger joints' upper
+        limits, since the pads meet at joint 0 (0.08 m with either finger model)."""
         finger_joint_ids = {j.id for j in finger_joints}
         self._finger_act = [
             a for a in range(model.nu) if model.actuator_trnid[a, 0] in finger_joint_ids
@@ -231,7 +233,7 @@ class RobotController(ABC):
 
     def command_gripper(self, width: float) -> None:
         """Set the finger position targets for an opening of `width` metres (0 closes)."""
-        half = float(np.clip(width, 0.0, HAND.max_width)) / 2
+        half = float(np.clip(width, 0.0, self.max_width)) / 2
         for a in self._finger_act:
             self.data.ctrl[a] = half
 
@@ -239,7 +241,7 @@ class RobotController(ABC):
         """Put the fingers at an opening without simulating (used only when the hand is in free
         space, before a move)."""
         self.command_gripper(width)
-        half = float(np.clip(width, 0.0, HAND.max_width)) / 2
+        half = float(np.clip(width, 0.0, self.max_width)) / 2
         for a in self._finger_qpos:
             self.data.qpos[a] = half
         mujoco.mj_forward(self.model, self.data)
@@ -323,7 +325,7 @@ class ArmController(RobotController):
     def reset_home(self) -> None:
         self.data.qpos[self._arm_qpos] = HOME_Q
         self.data.qvel[self._arm_dof] = 0.0
-        self.open_gripper_instantly(HAND.max_width)
+        self.open_gripper_instantly(self.max_width)
 
     def hold_step(self) -> None:
         self._step_to(self.q)
@@ -531,7 +533,7 @@ class FlyingHandController(RobotController):
 
     def reset_home(self) -> None:
         self.place_mount(self._home @ self._T_tcp_mount)
-        self.open_gripper_instantly(HAND.max_width)
+        self.open_gripper_instantly(self.max_width)
 
     def hold_step(self) -> None:
         self._step_to(self.data.qpos[self._qpos : self._qpos + 7].copy())

@@ -29,7 +29,7 @@ from rgbgrasp_env.camera import CameraIntrinsics
 from rgbgrasp_env.materials import Material, add_material
 from rgbgrasp_env.objects import ObjectMesh, add_object_body
 from rgbgrasp_env.rendering import GROUP_HELPER, GROUP_OPAQUE, VIEW_CAMERA
-from rgbgrasp_env.robot import FINGER_JOINTS, FLANGE_BODY, panda_spec
+from rgbgrasp_env.robot import DEFAULT_FINGERS, FINGER_JOINTS, FLANGE_BODY, panda_spec
 from rgbgrasp_task.workspace import Workspace
 
 OVERVIEW_CAMERA = "overview"
@@ -167,12 +167,14 @@ def build_world(
     table: Material,
     intrinsics: CameraIntrinsics,
     config: WorldConfig = WorldConfig(),
+    fingers: str = DEFAULT_FINGERS,
 ) -> World:
-    """Compose and compile the world: robot ('panda' or 'flying'), table, objects, cameras."""
+    """Compose and compile the world: robot ('panda' or 'flying') with its fingers
+    (`rgbgrasp_env.robot.FINGER_MODELS`), table, objects, cameras."""
     if robot == "panda":
-        spec = panda_spec(with_actuators=True)
+        spec = panda_spec(with_actuators=True, fingers=fingers)
     elif robot == "flying":
-        spec = _flying_hand_spec()
+        spec = _flying_hand_spec(fingers)
     else:
         raise ValueError(f"unknown robot {robot!r}: use 'panda' or 'flying'")
     spec.modelname = "rgbgrasp_world"
@@ -208,9 +210,9 @@ def build_world(
     return world
 
 
-def _flying_hand_spec() -> mujoco.MjSpec:
-    """A free-floating Panda hand: link7 and its fingers, attached from the Panda model to a
-    body with a free joint that the controller drives."""
+def _flying_hand_spec(fingers: str) -> mujoco.MjSpec:
+    """A free-floating Panda hand: link7 and its fingers, attached from the Panda model (with
+    `fingers`) to a body with a free joint that the controller drives."""
     spec = mujoco.MjSpec()
     spec.nuser_actuator = 5  # as the Franka model declares, so attaching it raises no conflict
     mount = spec.worldbody.add_body(name="flying_mount", pos=[0.4, 0.0, 1.0])
@@ -223,7 +225,7 @@ def _flying_hand_spec() -> mujoco.MjSpec:
         mass=1.0,
         group=GROUP_HELPER,
     )
-    panda = panda_spec(with_actuators=False)
+    panda = panda_spec(with_actuators=False, fingers=fingers)
     mount.add_frame().attach_body(panda.body(FLANGE_BODY), "hand/", "")
     # The attached link keeps its joint 7; hold it at zero so the hand is rigid on its mount.
     spec.add_equality(

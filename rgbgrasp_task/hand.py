@@ -8,8 +8,11 @@ Hand's numbers: an 80 mm stroke (0 to 40 mm per finger), the TCP 103.4 mm from t
 that gymnasium-robotics ships (`kitchen_franka/franka_assets/meshes/collision/{hand,finger}.stl`)
 at their real size: hand casing 63 x 204 x 92 mm (x, y, z), fingers 21 mm wide (x), up to 26 mm
 thick (y), 54 mm long, their bases 58.4 mm below the flange, so the pads' tips are 8.8 mm beyond
-the TCP and the casing's front face is 37.4 mm behind it. `SIMULATED_PANDA_HAND` is the hand as
-this project's MuJoCo environment builds it (`rgbgrasp_env.robot.HAND` is this record).
+the TCP and the casing's front face is 37.4 mm behind it. This project's MuJoCo environment
+builds this hand by default (`fingers="franka"`: the finger meshes at their real size, collision
+boxes fitted to them); `SIMULATED_PANDA_HAND` is the hand it builds with gymnasium-robotics'
+fingers as shipped (`fingers="gymnasium-robotics"`), which runs logged before that option used.
+`rgbgrasp_env.robot.FINGER_HANDS` maps each finger model to its record.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ class HandGeometry:
     """Extent of a finger (and its pad) across the closing plane, along x."""
     finger_thickness: float = 0.018
     """Extent of a finger along y, from its inner (pad) face outwards, near the tip, where the
-    fingers meet the clutter; the 26 mm at the finger's base is inside the palm's footprint."""
+    fingers meet the clutter (the Franka finger tapers from 20 mm 18 mm behind its tip to 14 mm
+    at it, 17 mm at the TCP); the 26 mm at the finger's base is inside the palm's footprint."""
     tip_z: float = 0.0088
     """z of the fingertips: how far they reach beyond the TCP."""
     palm_z: float = -0.0374
@@ -57,7 +61,7 @@ class HandGeometry:
 
 
 PANDA_HAND = HandGeometry()
-"""The Franka Emika Panda hand with its standard fingers."""
+"""The Franka Emika Panda hand with its standard fingers (the environment's default)."""
 
 SIMULATED_PANDA_HAND = HandGeometry(
     finger_width=0.037,
@@ -69,6 +73,7 @@ SIMULATED_PANDA_HAND = HandGeometry(
     palm_length=0.092,
     tcp_z_in_flange=0.22,
 )
-"""The Panda hand as this project's MuJoCo environment builds it from gymnasium-robotics' model,
-whose finger meshes are scaled 1.75x (longer and broader fingers; measured on the model, not
-taken from the datasheet), with the TCP where that environment puts it."""
+"""The Panda hand of gymnasium-robotics' model as shipped, whose finger meshes are scaled 1.75x
+along and across the finger (longer and broader fingers; measured on the model, not taken from
+the datasheet), with the TCP where the environment puts it for them: the hand of
+`fingers="gymnasium-robotics"` and of every run logged before that option."""

@@ -4,10 +4,10 @@ Every view of the observation is back-projected with its ground-truth depth
 (`info["gt_depth"]`, which a policy never sees), the views are fused in the world frame by the
 `gt-depth` oracle reconstructor (cropped to the workspace grown by its margin, thinned to 2 mm
 voxels, capped at 50k points) and handed to the `antipodal` detector, configured with the
-simulated hand's geometry (`rgbgrasp_env.robot.HAND`, whose fingers are longer than the real
-Panda's). The best grasp is executed; no grasp ends the round. Perception is perfect
-here, so every failure is the detector's (or the robot's): the number every perception method
-is measured against.
+hand of the environment's fingers (`--fingers`: the real Franka Hand by default, or the
+gymnasium-robotics model's 1.75x fingers). The best grasp is executed; no grasp ends the round.
+Perception is perfect here, so every failure is the detector's (or the robot's): the number
+every perception method is measured against.
 
     python -m benchmarks.studies.grasp_ceiling   # writes results/grasp_ceiling.{json,md}
     python -m benchmarks.studies.grasp_ceiling --rows isolated:diffuse:2 pile:mixed:1
@@ -30,7 +30,7 @@ import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.policy import GraspingAgent, make_agent
 from rgbgrasp_env.protocol.round_loop import play_round
-from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
+from rgbgrasp_env.robot import FINGER_MODELS, finger_hand
 from rgbgrasp_task.options import parse_options
 from rgbgrasp_task.workspace import Workspace
 
@@ -74,6 +74,9 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=5, help="objects per pile/packed scene")
     parser.add_argument("--num-views", type=int, default=12)
     parser.add_argument("--robot", default="panda", choices=["panda", "flying"])
+    parser.add_argument(
+        "--fingers", default="franka", choices=FINGER_MODELS, help="the environment's fingers"
+    )
     parser.add_argument("--seed", type=int, default=0, help="first scene seed")
     parser.add_argument(
         "--detector-option",
@@ -93,20 +96,25 @@ def main() -> None:
         parser.error(f"--detector-option: {error}")
     # The best-scored grasp, feasible or not: the detector alone is measured.
     oracle = make_agent(
-        "gt-depth", workspace, hand=SIMULATED_PANDA_HAND, select="best", detector_options=options
+        "gt-depth",
+        workspace,
+        hand=finger_hand(args.fingers),
+        select="best",
+        detector_options=options,
     )
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)
     round_log = open(args.out / "grasp_ceiling_rounds.jsonl", "w")  # one line per round, as run
     for spec in args.rows:
         scene, materials, n_rounds = spec.split(":")
-        env_id = "RGBGrasp/Packed-v0" if scene == "packed" else "RGBGrasp/Pile-v0"
+        env_id = "RGBGrasp/Packed-v1" if scene == "packed" else "RGBGrasp/Pile-v1"
         env = gym.make(
             env_id,
             num_objects=1 if scene == "isolated" else args.objects,
             materials=materials,
             num_views=args.num_views,
             robot=args.robot,
+            fingers=args.fingers,
             object_set="test",
             workspace=workspace,
         )
@@ -133,6 +141,7 @@ def main() -> None:
             {
                 "scene": scene,
                 "materials": materials,
+                "fingers": args.fingers,
                 "rounds": len(rounds),
                 "attempts": attempts,
                 "success_rate": round(sum(r["successes"] for r in rounds) / max(attempts, 1), 4),

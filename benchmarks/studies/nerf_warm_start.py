@@ -43,13 +43,12 @@ from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
 from rgbgrasp_env.protocol.diagnosis import closing_region_mask, true_surfaces
 from rgbgrasp_env.protocol.round_loop import play_round
 from rgbgrasp_task.depth_metrics import depth_maps_rmse
-from rgbgrasp_task.hand import SIMULATED_PANDA_HAND
+from rgbgrasp_task.hand import HandGeometry
 
 
-def closes_on_nothing(grasp, surfaces) -> bool:
-    """Whether no true object surface point lies in the region the fingers close over (the
-    failure diagnosis' `closing_region_mask`, with the simulated hand)."""
-    hand = SIMULATED_PANDA_HAND
+def closes_on_nothing(grasp, surfaces, hand: HandGeometry) -> bool:
+    """Whether no true object surface point lies in the region the fingers of `hand` close over
+    (the failure diagnosis' `closing_region_mask`)."""
     return not any(closing_region_mask(s.points, grasp, hand).any() for s in surfaces)
 
 
@@ -65,7 +64,8 @@ def score(agent, obs, info, workspace, stride: int, surfaces) -> tuple[float, fl
         workspace,
         stride,
     )
-    empty = np.nan if plan.grasp is None else float(closes_on_nothing(plan.grasp, surfaces))
+    hand = agent.hand  # the environment's, which the agent plans with
+    empty = np.nan if plan.grasp is None else float(closes_on_nothing(plan.grasp, surfaces, hand))
     return plan.timing["reconstruct_s"], float(rmse), empty
 
 
@@ -127,12 +127,12 @@ def main() -> None:
     rows = []
     for scene in args.scenes:
         env = gym.make(
-            "RGBGrasp/Packed-v0" if scene == "packed" else "RGBGrasp/Pile-v0",
+            "RGBGrasp/Packed-v1" if scene == "packed" else "RGBGrasp/Pile-v1",
             materials=args.materials,
             object_set="test",
         )
         workspace = env.unwrapped.workspace
-        hand = SIMULATED_PANDA_HAND  # the benchmark's
+        hand = env.unwrapped.hand  # the fingers the environment executes with
         oracle = make_agent("gt-depth", workspace, hand=hand)
         scores = defaultdict(list)  # run -> [(s, rmse, on nothing)] per later observation
         for seed in range(args.seeds):

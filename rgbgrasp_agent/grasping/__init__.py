@@ -13,7 +13,7 @@ Detecting grasps (the agent builds the scene estimate from its reconstruction)::
 
     detector = make_detector("antipodal", top_k=16)     # plans with the scene's hand
     grasps = detector.detect(scene)                      # scene: a SceneEstimate
-    points_only = detector.detect_points(points, workspace, hand=SIMULATED_PANDA_HAND)
+    points_only = detector.detect_points(points, workspace, hand=PANDA_HAND)
 
 `detector.last_counts` says how many candidates survived each check of the last call, which is
 where to look when a cloud gives no grasp. `rgbgrasp_task.hand_collision.in_collision(points,

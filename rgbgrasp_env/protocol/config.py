@@ -1,6 +1,7 @@
 """What decides a run's records: the policies (as JSON-able specs that any process can rebuild)
 and the cells and rounds they play. `config.json` of a run directory is `config_to_json`;
-`load_config` also reads the config.json of runs logged before policies were specs.
+`load_config` also reads the config.json of runs logged before policies were specs, and of runs
+logged before the Panda's fingers were a choice (they had gymnasium-robotics' 1.75x fingers).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ LEGACY_NERF_METHODS = ("rgbgrasp", "rgbgrasp-no-rank", "instant-ngp")
 """The methods that old config.json files' `nerf_steps` / `nerf_warm_start_steps` applied to."""
 POLICY_LABELS = ("policy", "detector", "reconstructor")
 """The labels every round line carries (None where a spec does not set one)."""
+LEGACY_FINGERS = "gymnasium-robotics"
+"""The fingers of runs whose config.json names none: the only ones the environment had then."""
 
 
 @dataclass(frozen=True)
@@ -59,12 +62,18 @@ class PolicySpec:
         object.__setattr__(self, "options", _plain(self.options))
         object.__setattr__(self, "labels", _plain(self.labels))
 
-    def build(self, workspace: Any) -> Any:
-        """The policy, built for `workspace` (imports the factory's module)."""
+    def build(self, workspace: Any, hand: Any = None) -> Any:
+        """The policy, built for `workspace` (imports the factory's module); a factory with a
+        `hand` parameter that the options do not set also gets `hand` (the environment's
+        `rgbgrasp_task.hand.HandGeometry`, when given), so that it plans for the fingers the
+        environment has."""
         factory = resolve_entry_point(self.factory)
         if not callable(factory):
             raise TypeError(f"policy {self.name!r}: {self.factory!r} is not callable")
-        return factory(workspace, **self.options)
+        options = dict(self.options)
+        if hand is not None and "hand" not in options and _takes_hand(factory):
+            options["hand"] = hand
+        return factory(workspace, **options)
 
     def round_labels(self) -> dict[str, Any]:
         """`POLICY_LABELS` (the factory when no `policy` label is set), then any other label."""
@@ -138,6 +147,9 @@ class ProtocolConfig:
     """(height, width) of the views, pixels."""
     robot: str = "panda"
     """panda (the full arm, IK) | flying (a free hand, as VGN simulates)."""
+    fingers: str = "franka"
+    """The Panda's fingers: franka (the real Franka Hand's) | gymnasium-robotics (the model's
+    1.75x ones, which runs logged before this field had); the methods plan for them."""
     object_set: str = "test"
     """train | test (procedural split) or a folder of meshes."""
     rmse_stride: int = 2
@@ -157,6 +169,9 @@ class ProtocolConfig:
         for label in self.trajectories:
             if label not in self.trajectory_files:
                 _check_trajectory_name(label)
+        from rgbgrasp_env.robot import check_fingers  # the robot model's import is slow
+
+        check_fingers(self.fingers)
 
     @property
     def policy_names(self) -> tuple[str, ...]:
@@ -219,9 +234,11 @@ def config_to_json(config: ProtocolConfig) -> dict[str, Any]:
 
 def config_from_json(data: Mapping[str, Any]) -> ProtocolConfig:
     """A `ProtocolConfig` from `config_to_json`'s output, or from an old config.json (fields
-    `methods`, `nerf_steps`, `nerf_warm_start_steps`: each method becomes its `method_spec`)."""
+    `methods`, `nerf_steps`, `nerf_warm_start_steps`: each method becomes its `method_spec`; no
+    `fingers`: `LEGACY_FINGERS`, the fingers it was logged with)."""
     fields = {f.name for f in dataclasses.fields(ProtocolConfig)}
     given = {k: v for k, v in data.items() if k in fields}
+    given.setdefault("fingers", LEGACY_FINGERS)
     if "methods" in data and "policies" not in data:
         given["policies"] = [
             dataclasses.asdict(_legacy_method_spec(m, data)) for m in data["methods"]
@@ -265,6 +282,13 @@ def field_docs(cls: type) -> dict[str, str]:
             if isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
                 docs[node.target.id] = inspect.cleandoc(nxt.value.value)
     return docs
+
+
+def _takes_hand(factory: Any) -> bool:
+    try:
+        return "hand" in inspect.signature(factory).parameters
+    except (TypeError, ValueError):  # a callable without a signature (a builtin)
+        return False
 
 
 def _plain(value: Any) -> Any:

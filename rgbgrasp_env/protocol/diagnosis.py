@@ -2,7 +2,7 @@
 the true object surfaces in the state the policy decided in.
 
 Points sampled on the visual surfaces of the objects still present are tested against the hand
-at the grasp (`rgbgrasp_task.hand.SIMULATED_PANDA_HAND`, metres, world frame):
+at the grasp (the hand of the run's fingers, `env.unwrapped.hand`, metres, world frame):
 
 - the grasp's `target` is the object with the most true surface between the fingers (the box
   they sweep as they close: fingertips to casing, across the finger width, the opening long);
@@ -48,7 +48,7 @@ from rgbgrasp_env.protocol.records import (
 from rgbgrasp_env.protocol.replay import replay_round
 from rgbgrasp_env.protocol.runner import make_env
 from rgbgrasp_task.grasp import Grasp
-from rgbgrasp_task.hand import SIMULATED_PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand import HandGeometry
 from rgbgrasp_task.hand_collision import points_in_hand
 from rgbgrasp_task.rotations import pose_from_position_quaternion
 
@@ -161,15 +161,16 @@ class _Diagnose:
 
 
 def diagnose_round(
-    config: ProtocolConfig, lines: list[dict], hand: HandGeometry = SIMULATED_PANDA_HAND
+    config: ProtocolConfig, lines: list[dict], hand: HandGeometry | None = None
 ) -> list[dict]:
     """Replay one round's attempt lines (attempts 0..n-1 in order) and diagnose each executed
-    grasp; one record per attempt replayed: the line's cell, round, attempt, outcome and
-    reason, `replayed_as_logged`, and for a grasp the `GraspDiagnosis` fields."""
+    grasp against `hand` (None: the hand of the run's fingers, which executed the grasps); one
+    record per attempt replayed: the line's cell, round, attempt, outcome and reason,
+    `replayed_as_logged`, and for a grasp the `GraspDiagnosis` fields."""
     first = lines[0]
     env = make_env(config, first["scene"], first["materials"], first["trajectory"])
     try:
-        observer = _Diagnose(env, lines, hand)
+        observer = _Diagnose(env, lines, env.unwrapped.hand if hand is None else hand)
         steps = replay_round(env, lines, observer=observer).steps
     finally:
         env.close()

@@ -102,7 +102,7 @@ def play_round(
     observer: Observer | None = None,
     rmse_stride: int = 2,
 ) -> RoundResult:
-    """Play one clutter-removal round of `env` (a `RGBGrasp/*-v0` environment) with `policy`.
+    """Play one clutter-removal round of `env` (a `RGBGrasp/*-v1` environment) with `policy`.
 
     `env.reset(seed=seed)`, `policy.reset()`, then until the round ends: the policy decides
     (`rgbgrasp_task.policy.decide`: `info` reaches only a policy with `uses_ground_truth`); the

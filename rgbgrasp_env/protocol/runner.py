@@ -28,13 +28,14 @@ def make_env(
     import rgbgrasp_env  # noqa: F401  (registers the environments)
 
     return gym.make(
-        "RGBGrasp/Packed-v0" if scene == "packed" else "RGBGrasp/Pile-v0",
+        "RGBGrasp/Packed-v1" if scene == "packed" else "RGBGrasp/Pile-v1",
         num_objects=config.num_objects,
         materials=materials,
         trajectory=config.trajectory(trajectory),
         num_views=config.num_views,
         image_size=tuple(config.image_size),
         robot=config.robot,
+        fingers=config.fingers,
         sensor_depth=True,
         object_set=config.object_set,
         render_mode=render_mode,
@@ -57,17 +58,18 @@ class RoundRunner:
             self._envs[key] = make_env(self.config, scene, materials, trajectory)
         return self._envs[key]
 
-    def policy(self, name: str, workspace: Any) -> Any:
-        """The policy named `name` in the config (built on first use)."""
+    def policy(self, name: str, workspace: Any, hand: Any = None) -> Any:
+        """The policy named `name` in the config (built on first use), for the environment's
+        `workspace` and `hand` (`PolicySpec.build`)."""
         if name not in self._policies:
-            self._policies[name] = self.config.policy(name).build(workspace)
+            self._policies[name] = self.config.policy(name).build(workspace, hand)
         return self._policies[name]
 
     def play(self, key: RoundKey, observer: Observer | None = None) -> RoundResult:
         """Play round `key`: the cell's environment and policy, scene seed `seed + round`."""
         name, scene, materials, trajectory, index = key
         env = self.env(scene, materials, trajectory)
-        policy = self.policy(name, env.unwrapped.workspace)
+        policy = self.policy(name, env.unwrapped.workspace, env.unwrapped.hand)
         return play_round(
             env,
             policy,

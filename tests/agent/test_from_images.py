@@ -356,7 +356,7 @@ def round_trip(tmp_path_factory):
     import rgbgrasp_env  # noqa: F401  (registers the environments)
     from rgbgrasp_env.export import export_observation
 
-    env = gym.make("RGBGrasp/Pile-v0", sensor_depth=True, **ROUND_TRIP_ENV)
+    env = gym.make("RGBGrasp/Pile-v1", sensor_depth=True, **ROUND_TRIP_ENV)
     obs, info = env.reset(seed=ROUND_TRIP_SEED)
     folder = tmp_path_factory.mktemp("exported")
     export_observation(obs, info, folder, workspace=env.unwrapped.workspace)

@@ -21,7 +21,7 @@ def _agent(workspace):
 
 
 def test_sub_environments_act_as_they_would_alone_and_ended_ones_reset():
-    envs = gym.make_vec("RGBGrasp/Pile-v0", num_envs=2, vectorization_mode="sync", **TINY)
+    envs = gym.make_vec("RGBGrasp/Pile-v1", num_envs=2, vectorization_mode="sync", **TINY)
     workspace = envs.envs[0].unwrapped.workspace
     agents = VectorAgents([_agent(workspace) for _ in range(2)])
     obs, info = envs.reset(seed=SEED)
@@ -29,7 +29,7 @@ def test_sub_environments_act_as_they_would_alone_and_ended_ones_reset():
     assert action["grasp_pose"].shape == (2, 7) and action["width"].shape == (2, 1)
 
     for i in range(2):
-        env = gym.make("RGBGrasp/Pile-v0", **TINY)
+        env = gym.make("RGBGrasp/Pile-v1", **TINY)
         single_obs, single_info = env.reset(seed=SEED + i)
         alone = _agent(workspace).act(single_obs, single_info)
         env.close()

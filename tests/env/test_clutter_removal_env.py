@@ -25,11 +25,11 @@ from rgbgrasp_task.frames import backproject, look_at
 from rgbgrasp_task.grasp import grasp_action
 from rgbgrasp_task.workspace import Workspace
 
-IDS = ["RGBGrasp/Pile-v0", "RGBGrasp/Packed-v0"]
+IDS = ["RGBGrasp/Pile-v1", "RGBGrasp/Packed-v1"]
 SMALL = dict(image_size=(48, 64), num_views=3, num_objects=2)
 
 
-def make(env_id: str = "RGBGrasp/Packed-v0", **kwargs) -> gym.Env:
+def make(env_id: str = "RGBGrasp/Packed-v1", **kwargs) -> gym.Env:
     return gym.make(env_id, **{**SMALL, **kwargs})
 
 
@@ -203,7 +203,7 @@ def test_overview_render_for_videos():
 
 
 def test_runs_in_a_vector_env():
-    envs = gym.make_vec("RGBGrasp/Packed-v0", num_envs=2, vectorization_mode="sync", **SMALL)
+    envs = gym.make_vec("RGBGrasp/Packed-v1", num_envs=2, vectorization_mode="sync", **SMALL)
     obs, info = envs.reset(seed=0)
     assert obs["rgb"].shape == (2, 3, 48, 64, 3)
     action = {
@@ -252,9 +252,9 @@ def _object_poses(env: gym.Env) -> np.ndarray:
 
 def test_a_view_inside_the_clutter_is_refused_before_the_arm_moves():
     poses = _into_the_pile(Workspace())
-    safe = make("RGBGrasp/Pile-v0", num_objects=4, trajectory=poses[:1])
+    safe = make("RGBGrasp/Pile-v1", num_objects=4, trajectory=poses[:1])
     safe.reset(seed=0)  # the same scene: user poses draw nothing from the generator
-    env = make("RGBGrasp/Pile-v0", num_objects=4, trajectory=poses)
+    env = make("RGBGrasp/Pile-v1", num_objects=4, trajectory=poses)
     with pytest.raises(TrajectoryClearanceError, match="view 1 ") as error:
         env.reset(seed=0)
     assert set(error.value.problems) == {1} and "capture clearance" in error.value.problems[1]
@@ -270,7 +270,7 @@ def test_objects_a_capture_moves_are_reported(monkeypatch):
     # With the clearance check switched off, the arm ploughs through the pile on its way to the
     # low view; the capture says which objects moved, and by how much.
     monkeypatch.setattr(ClutterRemovalEnv, "_capture_obstacles", lambda self: None)
-    env = make("RGBGrasp/Pile-v0", num_objects=4, trajectory=_into_the_pile(Workspace()))
+    env = make("RGBGrasp/Pile-v1", num_objects=4, trajectory=_into_the_pile(Workspace()))
     _, info = env.reset(seed=0)
     moved = info["capture_moved_objects"]
     assert moved, "the arm swept the pile, so objects moved"
@@ -282,7 +282,7 @@ def test_objects_a_capture_moves_are_reported(monkeypatch):
 
 def test_built_in_captures_move_nothing():
     for trajectory in ("approach", "circular-360"):
-        env = make("RGBGrasp/Pile-v0", num_objects=4, num_views=4, trajectory=trajectory)
+        env = make("RGBGrasp/Pile-v1", num_objects=4, num_views=4, trajectory=trajectory)
         _, info = env.reset(seed=1)
         assert info["capture_moved_objects"] == []
 
@@ -436,11 +436,11 @@ def test_fewer_objects_than_asked_are_reported_and_warned_once(tmp_path):
     kwargs = {**SMALL, "num_objects": 5, "robot": "flying", "object_set": str(tmp_path)}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fits = make("RGBGrasp/Packed-v0", **kwargs)  # mesh_fit="longest"
+        fits = make("RGBGrasp/Packed-v1", **kwargs)  # mesh_fit="longest"
         _, info = fits.reset(seed=0)
     assert info["objects_requested"] == 5 and info["objects_at_start"] == 5
     assert info["objects_not_placed"] == [] and not caught
-    narrow = make("RGBGrasp/Packed-v0", mesh_fit="narrow", **kwargs)
+    narrow = make("RGBGrasp/Packed-v1", mesh_fit="narrow", **kwargs)
     with pytest.warns(UserWarning, match=r"of 5 requested objects were placed"):
         _, info = narrow.reset(seed=0)
     assert info["objects_requested"] == 5 and info["objects_at_start"] < 5

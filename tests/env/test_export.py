@@ -22,7 +22,7 @@ SMALL = {"num_objects": 3, "num_views": 5, "image_size": (60, 80), "robot": "fly
 
 @pytest.fixture(scope="module")
 def observation():
-    env = gym.make("RGBGrasp/Pile-v0", sensor_depth=True, **SMALL)
+    env = gym.make("RGBGrasp/Pile-v1", sensor_depth=True, **SMALL)
     try:
         obs, info = env.reset(seed=1)
         yield obs, info, env.unwrapped.workspace

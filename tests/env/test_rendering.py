@@ -47,10 +47,10 @@ def _run(script: str) -> subprocess.CompletedProcess:
 def test_async_vector_env_after_the_parent_rendered():
     result = _run(
         """
-        env = gym.make("RGBGrasp/Packed-v0", **KW)
+        env = gym.make("RGBGrasp/Packed-v1", **KW)
         obs, _ = env.reset(seed=0)  # renders here: the parent now holds an EGL display
         envs = gym.make_vec(
-            "RGBGrasp/Packed-v0", num_envs=2, vectorization_mode="async",
+            "RGBGrasp/Packed-v1", num_envs=2, vectorization_mode="async",
             vector_kwargs={"context": "fork"}, **KW,
         )
         vector_obs, _ = envs.reset(seed=[0, 1])
@@ -72,7 +72,7 @@ def test_a_foreign_renderer_open_at_the_fork_gives_an_error_not_a_hang():
         model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
         foreign = mujoco.Renderer(model, 16, 16)  # not the env's: it stays open at the fork
         envs = gym.make_vec(
-            "RGBGrasp/Packed-v0", num_envs=2, vectorization_mode="async",
+            "RGBGrasp/Packed-v1", num_envs=2, vectorization_mode="async",
             vector_kwargs={"context": "fork"}, **KW,
         )
         try:

@@ -1,23 +1,24 @@
 """The protocol's statistics against hand computations: SR / DR with their ratio-estimator
-intervals inside [0, 1], paired differences on the same scenes, and view ranges read from the records."""
+intervals inside [0, 1], paired differences on the same scenes, and view ranges read from the
+records."""
 
 from __future__ import annotations
 
 import pytest
 
 from rgbgrasp_env.protocol.statistics import (
-    outcomes,
-    paired_comparisons,
     Z975,
     excludes_zero,
     mover_difference,
+    outcomes,
+    paired_comparisons,
     paired_proportion_difference,
     paired_ratio_difference,
     proportion_ci95,
     ratio_ci95,
-    wilson_interval,
     summarize,
     view_ranges,
+    wilson_interval,
 )
 
 T975_ONE_DOF = 12.7062

@@ -34,7 +34,7 @@ def test_shipped_prior_orders_an_environment_scene_of_test_objects() -> None:
     import rgbgrasp_env  # noqa: F401  (registers the ids)
 
     env = gym.make(
-        "RGBGrasp/Pile-v0",
+        "RGBGrasp/Pile-v1",
         materials="mixed",
         object_set="test",
         num_objects=5,

@@ -1,0 +1,612 @@
+"""The decision-level benchmark: every policy decides once on each of a frozen pool of states
+taken from logged clutter-removal rounds, and its grasp is executed from that very state.
+
+    python -m benchmarks.decision_benchmark --build-states          # the pool (committed)
+    python -m benchmarks.decision_benchmark --methods gt-depth rgbd-fused
+    python -m benchmarks.decision_benchmark --methods rgbgrasp --resume --threads 2
+    python -m benchmarks.decision_benchmark --methods rgbd-fused --detector vgn  # a variant
+    python -m benchmarks.decision_benchmark --report-only           # tables from the run dir
+
+A full clutter-removal table costs many hours on a CPU; this one costs one decision per state
+(seconds for the depth methods, about 20 s for a NeRF one). The pool
+(`benchmarks/decision_states.jsonl`, `rgbgrasp_env.protocol.decision_states`) holds, per cell
+(pile / packed x diffuse / mixed, the approach trajectory, 5 objects), the same number of first
+and of later decisions from the logged rounds of each source method (gt-depth, rgbd-fused and
+rgbgrasp alike: a common pool, so no method is judged only on the states its own mistakes
+made), as seeds and object poses: a state is restored by building its seeded scene and moving
+the objects (`env.reset(options=...)`), so it stays valid when the robot or its hand changes.
+
+Each (variant, state) decision is one line of `<--out>/decisions.jsonl`, written as it finishes:
+its grasp, outcome, failure reason, the failure kind against the true surfaces
+(`rgbgrasp_env.protocol.diagnosis`), depth RMSE, seconds per stage, torch threads and machine.
+`--resume` skips the pairs already there (a line torn by a crash is dropped and redone); a run
+that would decide again on a pair it holds is refused without it. The policy options are the
+clutter benchmark's (`benchmarks.policy_args`: `--methods`, `--policy`, `--detector`,
+`--reconstructor`, their options, `--policy-config`; a method with replaced parts is the
+variant `<method>+<part>`). At the end, and with `--report-only`, the tables of every variant in
+the run directory go to `<--results>/decision_benchmark.{json,md}` (one row per variant and
+cell, and over all cells) and `decision_benchmark_paired.{json,md}` (each variant against
+gt-depth and against rgbd-fused on the states both decided).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from benchmarks.policy_args import add_policy_arguments, build_policies, check_policies_build
+from benchmarks.results_file import RESULTS_DIR, write_results
+from rgbgrasp_env.protocol import PolicySpec, ProtocolConfig, RoundRunner, read_jsonl
+from rgbgrasp_env.protocol.config import METHOD_POLICY_FACTORY, config_to_json, field_docs
+from rgbgrasp_env.protocol.decision_states import (
+    DecisionState,
+    build_pool,
+    play_state,
+    read_states,
+    write_states,
+)
+from rgbgrasp_env.protocol.diagnosis import KINDS
+from rgbgrasp_env.protocol.executors import run_tasks, share_cores
+from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, rewrite_jsonl
+from rgbgrasp_env.protocol.run_dir import session_record
+from rgbgrasp_env.protocol.statistics import (
+    excludes_zero,
+    paired_proportion_difference,
+    proportion_ci95,
+    reconstruct_seconds,
+    round4,
+    round_interval,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+STATES_FILE = ROOT / "benchmarks" / "decision_states.jsonl"
+RUN_DIR = ROOT / "benchmarks" / "results" / "runs" / "decision_benchmark"
+SOURCE_RUNS = ("benchmarks/results/runs/approach_rgbd", "benchmarks/results/runs/approach_nerf")
+"""The committed logged rounds the pool is built from (relative to the repository root)."""
+SOURCE_METHODS = ("gt-depth", "rgbd-fused", "rgbgrasp")
+DEFAULT_METHODS = ("gt-depth", "rgbd-fused", "rgbgrasp")
+REFERENCES = ("gt-depth", "rgbd-fused")
+"""The variants every other one is compared with, state by state."""
+CHOSEN = "rgbgrasp"
+"""The agent's default configuration: the variant its row marks as `chosen`."""
+OBSERVATION_FLAGS = ("num_views", "image_size", "robot", "rmse_stride")
+"""`ProtocolConfig` fields that are options here: how a state is observed and measured."""
+RESULTS_NAME = "decision_benchmark"
+ALL = "all"
+"""The scene and materials of the rows over every cell."""
+
+
+# -- the run directory --------------------------------------------------------------------------
+
+
+def run_config(states: Sequence[DecisionState], args: argparse.Namespace) -> ProtocolConfig:
+    """The environment settings of the run: the pool's objects, the options' observation."""
+    scene_fields = {(s.num_objects, s.object_set) for s in states}
+    if len(scene_fields) != 1:
+        raise SystemExit(f"the states mix object counts and sets: {sorted(scene_fields)}")
+    num_objects, object_set = scene_fields.pop()
+    given = {f: getattr(args, f) for f in OBSERVATION_FLAGS if getattr(args, f) is not None}
+    if "image_size" in given:
+        given["image_size"] = tuple(given["image_size"])
+    return ProtocolConfig(num_objects=num_objects, object_set=object_set, **given)
+
+
+def environment_json(config: ProtocolConfig) -> dict[str, Any]:
+    """What of a config decides a state's decisions (not the policies, cells or rounds)."""
+    skip = {"policies", "scenes", "materials", "trajectories", "trajectory_files", "rounds", "seed"}
+    return {k: v for k, v in config_to_json(config).items() if k not in skip}
+
+
+def open_run_dir(
+    run_dir: Path, config: ProtocolConfig, states_file: Path, specs: Sequence[PolicySpec]
+) -> list[dict]:
+    """Create or check `run_dir` (its `config.json`: the environment settings and the pool's
+    hash; `variants.json`: each variant's spec) and return its complete decision lines;
+    `sessions.jsonl` gets a line per session that decides (`run_dir.session_record`)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    stored = {
+        "environment": environment_json(config),
+        "states_file": _shown_path(states_file),
+        "states_sha256": hashlib.sha256(states_file.read_bytes()).hexdigest(),
+    }
+    path = run_dir / "config.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if (
+            old["environment"] != stored["environment"]
+            or old["states_sha256"] != (stored["states_sha256"])
+        ):
+            raise SystemExit(
+                f"{run_dir} holds decisions on other states or in other settings "
+                f"({old['states_file']}, {old['environment']}); use another --out"
+            )
+    else:
+        path.write_text(json.dumps(stored, indent=2) + "\n")
+    variants_path = run_dir / "variants.json"
+    variants = json.loads(variants_path.read_text()) if variants_path.exists() else {}
+    for spec in specs:
+        new = json.loads(json.dumps(dataclasses.asdict(spec)))
+        if variants.get(spec.name, new) != new:
+            raise SystemExit(
+                f"{run_dir} holds a variant {spec.name!r} built otherwise ({variants[spec.name]}); "
+                "use another --out"
+            )
+        variants[spec.name] = new
+    variants_path.write_text(json.dumps(variants, indent=2) + "\n")
+    log = run_dir / "decisions.jsonl"
+    lines = read_jsonl(log)
+    rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
+    return lines
+
+
+def _shown_path(path: Path) -> str:
+    resolved = Path(path).resolve()
+    return str(resolved.relative_to(ROOT)) if resolved.is_relative_to(ROOT) else str(resolved)
+
+
+# -- deciding ------------------------------------------------------------------------------------
+
+
+def base_method(spec: PolicySpec) -> str:
+    """The built-in method a variant is made of; a user's policy is its own."""
+    return spec.options["method"] if spec.factory == METHOD_POLICY_FACTORY else spec.name
+
+
+def torch_threads() -> int | None:
+    try:
+        import torch
+    except ImportError:
+        return None
+    return torch.get_num_threads()
+
+
+class DecisionWorker:
+    """Executor worker: decides (variant, state id) tasks; environments and policies built once
+    per process (`RoundRunner`)."""
+
+    def __init__(
+        self, config: ProtocolConfig, states: Sequence[DecisionState], threads: int | None
+    ) -> None:
+        self.config, self.threads = config, threads
+        self.states = {s.id: s for s in states}
+        self.runner: RoundRunner | None = None
+
+    def __call__(self) -> DecisionWorker:
+        if self.threads is not None:
+            share_cores(self.threads)
+        self.runner = RoundRunner(self.config)
+        return self
+
+    def run(self, task: tuple[str, str], emit: Any) -> dict:
+        name, state_id = task
+        state = self.states[state_id]
+        env = self.runner.env(*state.cell)
+        unwrapped = env.unwrapped
+        policy = self.runner.policy(name, unwrapped.workspace, unwrapped.hand)
+        start = time.perf_counter()
+        decided = play_state(env, policy, state, rmse_stride=self.config.rmse_stride)
+        wall_s = time.perf_counter() - start
+        logged = {k: v for k, v in decided.line.items() if k not in (*KEY_FIELDS, "seed")}
+        logged.pop("attempt")
+        diagnosis = decided.diagnosis
+        return {
+            "variant": name,
+            "method": base_method(self.config.policy(name)),
+            "state": state.id,
+            "scene": state.scene,
+            "materials": state.materials,
+            "trajectory": state.trajectory,
+            "seed": state.seed,
+            "attempt": state.attempt,
+            "source_method": state.source_method,
+            **logged,
+            "kind": None if diagnosis is None else diagnosis.kind,
+            "target_material": None if diagnosis is None else diagnosis.target_material,
+            "threads": torch_threads(),
+            "wall_s": round(wall_s, 3),
+            "machine": machine_description(),
+        }
+
+    def close(self) -> None:
+        if self.runner is not None:
+            self.runner.close()
+
+
+class _Log:
+    """Appends each decision's line as it arrives; a bar and a printed line per decision."""
+
+    def __init__(self, path: Path, total: int, done_before: int) -> None:
+        self.file = open(path, "a")
+        self.errors, self.count, self.total = 0, done_before, done_before + total
+        self.successes: Counter[str] = Counter()
+        self.decided: Counter[str] = Counter()
+        self.bar = tqdm(
+            total=done_before + total,
+            initial=done_before,
+            unit="decision",
+            dynamic_ncols=True,
+            disable=None,
+            file=sys.stderr,
+        )
+
+    def on_event(self, kind: str, payload: Any) -> None:
+        pass
+
+    def on_done(self, task: tuple[str, str], line: dict) -> None:
+        self.file.write(json.dumps(line) + "\n")
+        self.file.flush()
+        name = line["variant"]
+        self.decided[name] += 1
+        self.successes[name] += line["outcome"] == "success"
+        kind = f" ({line['kind']})" if line["outcome"] == "failure" and line["kind"] else ""
+        self.count += 1
+        tqdm.write(
+            f"[{self.count}/{self.total}] {name} {line['state']}: "
+            f"{line['outcome']}{kind}, {line['wall_s']:.1f} s",
+            file=sys.stdout,
+        )
+        self.bar.update(1)
+        self.bar.set_postfix_str(
+            ", ".join(f"{n} {self.successes[n]}/{d}" for n, d in self.decided.items())
+        )
+
+    def on_error(self, task: tuple[str, str], traceback: str) -> None:
+        self.errors += 1
+        tqdm.write(f"{task[0]} on {task[1]} failed:\n{traceback}", file=sys.stderr)
+
+    def close(self) -> None:
+        self.bar.close()
+        self.file.close()
+
+
+# -- the tables ------------------------------------------------------------------------------------
+
+
+def _cells(states: Sequence[DecisionState]) -> list[tuple[str, str]]:
+    return list(dict.fromkeys((s.scene, s.materials) for s in states))
+
+
+def _in(line: dict, cell: tuple[str, str]) -> bool:
+    return cell == (ALL, ALL) or (line["scene"], line["materials"]) == cell
+
+
+def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: str) -> list[dict]:
+    """One row per (variant, cell) and per variant over all cells: states decided, success
+    rate with its 95 % Wilson interval (one decision per state, the states independent),
+    failures of each kind and "no grasp" decisions (fractions of the states), mean seconds of
+    reconstruction (with its cloud), torch threads, and mean depth RMSE (m)."""
+    variants = list(dict.fromkeys(line["variant"] for line in lines))
+    rows = []
+    for cell in [*cells, (ALL, ALL)]:
+        for name in variants:
+            mine = [x for x in lines if x["variant"] == name and _in(x, cell)]
+            if not mine:
+                continue
+            n = len(mine)
+            successes = sum(x["outcome"] == "success" for x in mine)
+            row: dict[str, Any] = {
+                "method": mine[0]["method"],
+                "variant": name,
+                "chosen": name == chosen,
+                "scene": cell[0],
+                "materials": cell[1],
+                "states": n,
+                "success_rate": round4(successes / n),
+                "success_rate_ci95": round_interval(proportion_ci95(successes, n)),
+            }
+            for kind in KINDS:
+                failed = sum(x["outcome"] == "failure" and x["kind"] == kind for x in mine)
+                row[f"failed_{kind}"] = round4(failed / n)
+            row["no_grasp"] = round4(sum(x["outcome"] == "no_grasp" for x in mine) / n)
+            row["reconstruct_s"] = round(sum(reconstruct_seconds(x["timing"]) for x in mine) / n, 3)
+            threads = sorted({x["threads"] for x in mine if x["threads"] is not None})
+            row["threads"] = threads[0] if len(threads) == 1 else (threads or None)
+            rmses = [x["depth_rmse_m"] for x in mine if x["depth_rmse_m"] is not None]
+            row["depth_rmse_m"] = round(sum(rmses) / len(rmses), 6) if rmses else None
+            rows.append(row)
+    return rows
+
+
+def paired(lines: Sequence[dict], cells: Sequence[tuple[str, str]]) -> list[dict]:
+    """Per cell and over all cells, each variant against each reference (`REFERENCES`; a
+    reference against the ones before it only) on the states both decided: the difference in
+    success rate and its 95 % interval (`statistics.paired_proportion_difference`: the pairs'
+    correlation counts)."""
+    variants = list(dict.fromkeys(line["variant"] for line in lines))
+    success = {(x["variant"], x["state"]): x["outcome"] == "success" for x in lines}
+    rows = []
+    for cell in [*cells, (ALL, ALL)]:
+        ids = {
+            name: [x["state"] for x in lines if x["variant"] == name and _in(x, cell)]
+            for name in variants
+        }
+        for reference in REFERENCES:
+            if not ids.get(reference):
+                continue
+            earlier = REFERENCES[: REFERENCES.index(reference) + 1]
+            for name in variants:
+                if name in earlier:  # itself, or the mirror of a row already there
+                    continue
+                common = sorted(set(ids[name]) & set(ids[reference]))
+                if not common:
+                    continue
+                a = [success[(name, s)] for s in common]
+                b = [success[(reference, s)] for s in common]
+                diff, interval = paired_proportion_difference(a, b)
+                ci = round_interval(interval)
+                rows.append(
+                    {
+                        "scene": cell[0],
+                        "materials": cell[1],
+                        "variant": name,
+                        "reference": reference,
+                        "states": len(common),
+                        "success_rate": round4(sum(a) / len(a)),
+                        "reference_success_rate": round4(sum(b) / len(b)),
+                        "difference": round4(diff),
+                        "difference_ci95": ci,
+                        "significant": excludes_zero(ci),
+                    }
+                )
+    return rows
+
+
+def pool_composition(states: Sequence[DecisionState]) -> list[dict]:
+    """Per cell: states, and first / later decisions of each source method."""
+    rows = []
+    for cell in _cells(states):
+        mine = [s for s in states if (s.scene, s.materials) == cell]
+        row: dict[str, Any] = {"scene": cell[0], "materials": cell[1], "states": len(mine)}
+        for method in dict.fromkeys(s.source_method for s in mine):
+            of = [s for s in mine if s.source_method == method]
+            row[f"{method}_first"] = sum(s.first for s in of)
+            row[f"{method}_later"] = sum(not s.first for s in of)
+        rows.append(row)
+    return rows
+
+
+NOTES = (
+    "One decision per (variant, frozen state) of `benchmarks/decision_states.jsonl`, its grasp "
+    "executed from that state (`benchmarks/decision_benchmark.py`). `states`: states decided; "
+    "`success_rate`: successful grasps over the states (a 'no grasp' decision is no success), "
+    "with its 95 % Wilson interval (`success_rate_ci95`, the states independent); "
+    "`failed_<kind>`: failed grasps of each kind against the true surfaces "
+    "(`rgbgrasp_env/protocol/diagnosis.py`); `no_grasp`: decisions that found no grasp (the "
+    "four fractions sum to 1); `reconstruct_s`: mean seconds of the reconstruction and its "
+    "cloud; `threads`: torch threads; `depth_rmse_m`: mean depth RMSE of the estimate against "
+    "the true depth of the views (m). `chosen` marks the agent's default configuration. Rows "
+    "with scene and materials 'all' pool every cell."
+)
+PAIRED_NOTES = (
+    "Each variant against gt-depth and against rgbd-fused on the states both decided: "
+    "`difference` = success_rate - reference_success_rate, with its 95 % interval (MOVER with "
+    "the pairs' correlation, `statistics.paired_proportion_difference`); `significant` when "
+    "the interval excludes 0."
+)
+
+
+def reproducing_command(run_dir: Path, lines: Sequence[dict]) -> str:
+    """The command that decides as the run directory's variants did: their methods, with a
+    pointer to the specs of variants that replace parts (`variants.json`)."""
+    variants = list(dict.fromkeys(x["variant"] for x in lines))
+    plain = [v for v in variants if v == next(x["method"] for x in lines if x["variant"] == v)]
+    command = f"python -m benchmarks.decision_benchmark --methods {' '.join(plain)}"
+    others = [v for v in variants if v not in plain]
+    if others:
+        command += f" (and {', '.join(others)}: see {_shown_path(run_dir)}/variants.json)"
+    return command
+
+
+def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen: str) -> Path:
+    """Write the tables of every variant in `run_dir` on `states` into `results`."""
+    ids = {s.id for s in states}
+    lines = [x for x in read_jsonl(run_dir / "decisions.jsonl") if x["state"] in ids]
+    if not lines:
+        raise SystemExit(f"{run_dir} holds no decision on these states yet")
+    cells = _cells(states)
+    machines = "; ".join(sorted({x["machine"] for x in lines}))
+    composition = " ".join(
+        f"{r['scene']}/{r['materials']}: "
+        + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("scene", "materials"))
+        + "."
+        for r in pool_composition(states)
+    )
+    notes = f"{NOTES}\n\nThe pool: {composition}"
+    command = reproducing_command(run_dir, lines)
+    path = write_results(
+        RESULTS_NAME,
+        summarize(lines, cells, chosen),
+        "Decision-level benchmark: one decision per frozen state",
+        results,
+        notes,
+        machine=machines,
+        command=command,
+    )
+    write_results(
+        f"{RESULTS_NAME}_paired",
+        paired(lines, cells),
+        "Decision-level benchmark: paired differences in success on the same states",
+        results,
+        PAIRED_NOTES,
+        machine=machines,
+        command=command,
+    )
+    return path
+
+
+# -- the command line ------------------------------------------------------------------------------
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.decision_benchmark",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=(
+            f"A bare run lets {', '.join(DEFAULT_METHODS)} decide once on every state of\n"
+            "benchmarks/decision_states.jsonl (144 states: a few seconds per state for the\n"
+            "depth methods, about 20 s for rgbgrasp on a CPU), appends to\n"
+            "benchmarks/results/runs/decision_benchmark/decisions.jsonl and writes\n"
+            "benchmarks/results/decision_benchmark{,_paired}.{json,md}. It refuses to decide\n"
+            "again on pairs the run directory holds: add --resume to continue a run."
+        ),
+    )
+    pool = parser.add_argument_group("the states (rgbgrasp_env.protocol.decision_states)")
+    pool.add_argument(
+        "--states", type=Path, default=STATES_FILE, help="the pool file (default: %(default)s)"
+    )
+    pool.add_argument(
+        "--build-states",
+        action="store_true",
+        help="build the pool from logged rounds into --states (replaying them) and stop",
+    )
+    pool.add_argument(
+        "--from-runs",
+        nargs="+",
+        default=list(SOURCE_RUNS),
+        metavar="RUN_DIR",
+        help="logged runs the pool is built from (default: %(default)s)",
+    )
+    pool.add_argument(
+        "--sources",
+        nargs="+",
+        default=list(SOURCE_METHODS),
+        metavar="METHOD",
+        help="methods whose rounds give the pool's states, equally (default: %(default)s)",
+    )
+    pool.add_argument(
+        "--scenes",
+        nargs="+",
+        default=None,
+        help="cells: pile packed when building, all when running",
+    )
+    pool.add_argument(
+        "--materials",
+        nargs="+",
+        default=None,
+        help="cells: diffuse mixed when building, all when running",
+    )
+    pool.add_argument("--trajectory", default="approach", help="of the pool (%(default)s)")
+    pool.add_argument(
+        "--first", type=int, default=4, help="first decisions per source per cell (default 4)"
+    )
+    pool.add_argument(
+        "--later", type=int, default=8, help="later decisions per source per cell (default 8)"
+    )
+    pool.add_argument("--pool-seed", type=int, default=0, help="seed of the pool's draws")
+    add_policy_arguments(parser, DEFAULT_METHODS)
+    seen = parser.add_argument_group("observation (rgbgrasp_env.protocol.ProtocolConfig)")
+    docs, defaults = field_docs(ProtocolConfig), ProtocolConfig()
+    for name in OBSERVATION_FLAGS:
+        default = getattr(defaults, name)
+        kwargs: dict[str, Any] = {"help": f"{docs[name]} (default: {default})"}
+        if isinstance(default, tuple):
+            kwargs.update(nargs=2, type=int)
+        else:
+            kwargs["type"] = type(default)
+        seen.add_argument("--" + name.replace("_", "-"), **kwargs)
+    run = parser.add_argument_group("running")
+    run.add_argument("--out", type=Path, default=RUN_DIR, help="run directory (%(default)s)")
+    run.add_argument("--resume", action="store_true", help="skip the pairs --out holds")
+    run.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    run.add_argument(
+        "--threads", type=int, default=None, help="torch threads per worker (recorded)"
+    )
+    run.add_argument("--max-decisions", type=int, default=None, help="stop after this many")
+    run.add_argument(
+        "--report-only", action="store_true", help="write the tables from --out, decide nothing"
+    )
+    run.add_argument("--results", type=Path, default=RESULTS_DIR, help="where the tables go")
+    run.add_argument(
+        "--chosen", default=CHOSEN, help="the variant that is the agent's default (%(default)s)"
+    )
+    return parser.parse_args(argv)
+
+
+def build_states(args: argparse.Namespace) -> None:
+    cells = [
+        (s, m, args.trajectory)
+        for s in (args.scenes or ("pile", "packed"))
+        for m in (args.materials or ("diffuse", "mixed"))
+    ]
+    start = time.perf_counter()
+    taken = []
+
+    def on_state(state: DecisionState) -> None:
+        taken.append(state)
+        print(f"[{len(taken)}] {state.id} ({time.perf_counter() - start:.0f} s)", flush=True)
+
+    try:
+        states = build_pool(
+            args.from_runs,
+            args.sources,
+            cells,
+            first=args.first,
+            later=args.later,
+            seed=args.pool_seed,
+            on_state=on_state,
+        )
+    except ValueError as error:
+        raise SystemExit(str(error)) from None
+    write_states(args.states, states)
+    print(f"{len(states)} states in {args.states}")
+    for row in pool_composition(states):
+        print("  " + ", ".join(f"{k} {v}" for k, v in row.items()))
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    args = parse_args(argv)
+    if args.build_states:
+        build_states(args)
+        return
+    states = [
+        s
+        for s in read_states(args.states)
+        if (args.scenes is None or s.scene in args.scenes)
+        and (args.materials is None or s.materials in args.materials)
+    ]
+    if not states:
+        raise SystemExit(f"no state of {args.states} is in the cells asked for")
+    if args.report_only:
+        path = report(args.out, states, args.results, args.chosen)
+        print(path.with_suffix(".md").read_text())
+        return
+    specs = build_policies(args, DEFAULT_METHODS)
+    check_policies_build(specs)
+    config = dataclasses.replace(run_config(states, args), policies=tuple(specs))
+    lines = open_run_dir(args.out, config, args.states, specs)
+    names, ids = {spec.name for spec in specs}, {s.id for s in states}
+    done = {(x["variant"], x["state"]) for x in lines}
+    ours = {(v, s) for v, s in done if v in names and s in ids}
+    held = sorted({v for v, _ in ours})
+    if held and not args.resume:
+        raise SystemExit(f"{args.out} already holds decisions of {held}: add --resume to continue")
+    with open(args.out / "sessions.jsonl", "a") as f:  # what shaped this session's lines
+        f.write(json.dumps(session_record()) + "\n")
+    todo = [(spec.name, s.id) for s in states for spec in specs if (spec.name, s.id) not in done]
+    if args.max_decisions is not None:
+        todo = todo[: args.max_decisions]
+    print(f"{args.out}: {len(ours)} decisions held, {len(todo)} to make", flush=True)
+    log = _Log(args.out / "decisions.jsonl", len(todo), len(ours))
+    try:
+        run_tasks(DecisionWorker(config, states, args.threads), todo, log, workers=args.workers)
+    finally:
+        log.close()
+    path = report(args.out, states, args.results, args.chosen)
+    print(path.with_suffix(".md").read_text())
+    if log.errors:
+        raise SystemExit(f"{log.errors} decisions failed; rerun with --resume to retry them")
+
+
+if __name__ == "__main__":
+    main()
