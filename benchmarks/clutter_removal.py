@@ -60,6 +60,7 @@ CONFIG_FLAGS = (
     "num_views",
     "image_size",
     "robot",
+    "fingers",
     "object_set",
     "rmse_stride",
 )

@@ -34,6 +34,7 @@ POLICY_FLAGS = (
     "policy_config",
     "nerf_steps",
     "nerf_warm_start_steps",
+    "variant",
 )
 """The options that `add_policy_arguments` adds (their `argparse` destinations)."""
 
@@ -94,6 +95,13 @@ def add_policy_arguments(
         type=int,
         help="attempts after a round's first warm-start from its previous NeRF and train this "
         "many steps (benchmarks/studies/nerf_warm_start.py); default: from scratch, as the paper",
+    )
+    pols.add_argument(
+        "--variant",
+        metavar="NAME",
+        help="the records' name of the one method given, run with other options (e.g. "
+        "rgbgrasp-150-steps with --nerf-steps 150); default: the method's name, "
+        "<method>+<part> where a part is replaced",
     )
     return pols
 
@@ -221,6 +229,11 @@ def build_policies(args: argparse.Namespace, default_methods: Sequence[str]) -> 
             nerf_steps=args.nerf_steps,
             nerf_warm_start_steps=args.nerf_warm_start_steps,
         )
+    variant = getattr(args, "variant", None)
+    if variant is not None:
+        if len(specs) != 1 or args.policy:
+            raise SystemExit("--variant names one method: give exactly one of --methods")
+        specs = [dataclasses.replace(specs[0], name=variant)]
     for text in args.policy:
         name, entry = parse_policy(text)
         try:

@@ -237,7 +237,9 @@ class ClutterRemovalEnv(gym.Env):
     - v1: the Panda has the real Franka Hand's fingers (`fingers="franka"`, the default; the
       TCP is 9.6 mm nearer the flange, the wrist camera has not moved); the same scenes and
       views as v0 for every seed. `reset(options={"object_poses", "object_present"})` restores
-      a logged scene state.
+      a logged scene state. The views (v0 and v1) no longer show the model's `end_effector`
+      site, a 1 cm grey sphere near the TCP that MuJoCo drew into every view's RGB and depth;
+      replays of logged actions are unaffected (the physics is the same).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}

@@ -178,8 +178,12 @@ class ViewRenderer:
         self._options.geomgroup[GROUP_OPAQUE] = 1
         self._options.geomgroup[GROUP_TRANSPARENT] = 1
         self._options.geomgroup[GROUP_ROBOT] = int(show_robot)
+        # Sites are frames, not surfaces; MuJoCo draws groups 0-2 of them by default, which put
+        # the model's 1 cm `end_effector` sphere into every view, its RGB and its depth.
+        self._options.sitegroup[:] = 0
         self._no_transparent = mujoco.MjvOption()
         self._no_transparent.geomgroup[:] = self._options.geomgroup
+        self._no_transparent.sitegroup[:] = 0
         self._no_transparent.geomgroup[GROUP_TRANSPARENT] = 0
 
     def close(self) -> None:

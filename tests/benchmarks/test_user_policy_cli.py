@@ -4,6 +4,7 @@ name them, and a report."""
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import json
 import os
@@ -12,7 +13,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from benchmarks.policy_args import add_policy_arguments, build_policies
 from rgbgrasp_env.protocol import load_config, read_jsonl
 from rgbgrasp_env.trajectories import TrajectoryConfig, circular_trajectory, trajectory_label
 from rgbgrasp_task.workspace import Workspace
@@ -88,3 +91,14 @@ def test_a_policy_that_does_not_import_fails_before_any_round(tmp_path: Path):
     )
     assert done.returncode != 0 and "cannot import 'nowhere'" in done.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_a_variant_of_one_method_gets_its_own_name():
+    parser = argparse.ArgumentParser()
+    add_policy_arguments(parser, ("gt-depth",))
+    args = parser.parse_args(["--methods", "rgbgrasp", "--nerf-steps", "150", "--variant", "fast"])
+    (spec,) = build_policies(args, ("gt-depth",))
+    assert spec.name == "fast" and spec.options["reconstructor_options"]["steps"] == 150
+    two = parser.parse_args(["--methods", "gt-depth", "rgbd-fused", "--variant", "x"])
+    with pytest.raises(SystemExit, match="--variant names one method"):
+        build_policies(two, ("gt-depth",))

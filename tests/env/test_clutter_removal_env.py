@@ -95,6 +95,21 @@ def test_render_views_depth_of_the_table_from_straight_above():
     np.testing.assert_allclose(centre, 0.5, atol=1e-3)
 
 
+def test_the_hidden_robot_leaves_no_trace_in_the_views():
+    # Neither its geoms nor its sites (the model's 1 cm `end_effector` sphere once showed in
+    # every view, RGB and depth) may depend on where the arm is.
+    env = make(num_objects=2)
+    obs, _ = env.reset(seed=0)
+    world = env.unwrapped.world
+    before = env.unwrapped.render_views(obs["cam2world_cv"])
+    for name in ARM_JOINTS:
+        world.data.qpos[world.model.joint(name).qposadr[0]] += 0.3
+    mujoco.mj_forward(world.model, world.data)
+    after = env.unwrapped.render_views(obs["cam2world_cv"])
+    for key in ("rgb", "gt_depth", "gt_segmentation"):
+        np.testing.assert_array_equal(before[key], after[key], err_msg=key)
+
+
 def test_camera_pose_follows_arm_kinematics_near_the_requested_views():
     env = make(num_views=4, trajectory="circular-180")
     obs, info = env.reset(seed=2)
