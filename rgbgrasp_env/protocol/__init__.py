@@ -47,7 +47,10 @@ Modules, one concern each:
   on the same scenes (`paired_comparisons`), how decisions ended (`outcomes`);
 - `replay`: `replay_round` (the logged actions through `play_round`, each step checked against
   its line), `replay_to` (the state before a logged decision);
-- `diagnosis`: logged grasps against the true surfaces (`diagnose_runs`, `summarize_diagnoses`).
+- `diagnosis`: logged grasps against the true surfaces (`diagnose_runs`, `summarize_diagnoses`);
+- `decision_states`: frozen states of logged rounds (`DecisionState`: seed and object poses),
+  a pool drawn alike from several methods' rounds (`build_pool`), and one decision on a
+  restored state (`play_state`), what `benchmarks.decision_benchmark` is made of.
 
 The run directory holds `config.json`; `attempts.jsonl`, one line per decision, written as it
 happens; `rounds.jsonl`, one line per finished round. A round counts only once its line is

@@ -14,6 +14,8 @@ import importlib.util
 import multiprocessing as mp
 import os
 import queue
+import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
@@ -88,8 +90,30 @@ def _run_here(make_worker: Callable[[], Worker], tasks: Sequence[Any], handler: 
         worker.close()
 
 
+ORPHAN_GRACE_S = 60.0
+"""How long the parent waits for any word from its remaining workers once one has died from
+outside: a process killed while writing to the shared event queue can leave its lock held, and
+the others would block on it forever."""
+
+
+def _exit_with_parent() -> None:
+    """End this worker process when its parent ends, however the parent ended (a SIGTERM or
+    SIGKILL skips the parent's clean-up, which would otherwise leave workers computing for
+    nobody)."""
+    parent = mp.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        parent.join()  # returns once the parent process has exited
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _process_worker(make_worker: Callable[[], Worker], tasks: Any, events: Any, threads: int):
     """A worker process: run the tasks it is given, send every event to the parent."""
+    _exit_with_parent()
     share_cores(threads)
     worker = make_worker()
 
@@ -127,6 +151,7 @@ def _run_processes(
     for p in procs:
         p.start()
     running, reported = count, set()
+    last_event = time.monotonic()
     try:
         while running:
             try:
@@ -134,7 +159,11 @@ def _run_processes(
             except queue.Empty:
                 if not any(p.is_alive() for p in procs):
                     break
+                killed = any(p.exitcode not in (None, 0) for p in procs)
+                if killed and time.monotonic() - last_event > ORPHAN_GRACE_S:
+                    break  # the others may be stuck on a queue lock the dead one held
                 continue
+            last_event = time.monotonic()
             if kind == "exit":
                 running -= 1
             elif kind == "event":

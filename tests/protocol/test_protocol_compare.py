@@ -70,3 +70,52 @@ def test_a_worker_process_that_dies_reports_its_tasks_as_failed():
     assert 2 in failed  # never silently lost
     assert sorted([*done, *failed]) == tasks  # every task is accounted for, once
     assert all(done[t] == t * t for t in done)
+
+
+def test_workers_end_when_their_parent_is_killed(tmp_path):
+    # A parent killed by SIGKILL (or SIGTERM without a handler) runs no clean-up: its workers
+    # must notice by themselves, not compute on for nobody.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    import time
+
+    script = textwrap.dedent(
+        """
+        from rgbgrasp_env.protocol.executors import run_tasks
+        from tests.protocol.dying_worker import make_sleeping_worker
+
+        class Handler:
+            def on_event(self, kind, payload): pass
+            def on_done(self, task, result): pass
+            def on_error(self, task, traceback): pass
+
+        run_tasks(make_sleeping_worker, [0, 1], Handler(), workers=2)
+        """
+    )
+    env = {**os.environ, "RGBGRASP_TEST_PID_DIR": str(tmp_path)}
+    parent = subprocess.Popen([sys.executable, "-c", script], env=env, cwd=os.getcwd())
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.iterdir())) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        pids = [int(p.name) for p in tmp_path.iterdir()]
+        assert len(pids) == 2, "the workers did not start"
+    finally:
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+
+    def alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        with open(f"/proc/{pid}/stat") as f:  # a zombie has ended
+            return f.read().split(")")[-1].split()[0] != "Z"
+
+    deadline = time.monotonic() + 20
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(p) for p in pids)
