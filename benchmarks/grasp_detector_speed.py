@@ -68,7 +68,7 @@ def machine() -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--points", type=int, nargs="+", default=[10000, 50000, 100000])
     parser.add_argument("--objects", type=int, default=8, help="primitives in the pile")
     parser.add_argument("--repeats", type=int, default=5)

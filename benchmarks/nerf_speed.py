@@ -102,7 +102,7 @@ def _row(measure, setting, baseline, variant, unit, baseline_value, variant_valu
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--points", type=int, default=2**18)
     ap.add_argument("--repeats", type=int, default=3)

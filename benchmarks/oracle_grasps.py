@@ -73,7 +73,7 @@ def run(materials: str, seeds: int, robot: str, fingers: str = DEFAULT_FINGERS) 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--robot", default="panda", choices=["panda", "flying"])
     parser.add_argument("--materials", nargs="+", default=["diffuse"])

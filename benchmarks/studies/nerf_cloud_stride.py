@@ -234,7 +234,7 @@ NOTES = (
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", type=Path, help="a clutter benchmark run directory")
     parser.add_argument("--method", default="rgbgrasp", help="a NeRF method of the run")
     parser.add_argument(
