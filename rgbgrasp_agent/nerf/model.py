@@ -19,6 +19,7 @@ from .fields import BackgroundModel, NerfField, ProposalField
 from .renderers import (
     compute_weights,
     render_accumulation,
+    render_crossing_depth,
     render_depth,
     render_median_depth,
     render_rgb,
@@ -32,9 +33,15 @@ from .samplers import (
 )
 from .views import Box, camera_rays, intersect_box
 
-DEPTH_ESTIMATES = ("expected", "median")
+DEPTH_ESTIMATES = ("expected", "median", "first-opaque")
 """What `NerfModel.render_depth` can report per ray: the expected or the median z-depth of its
-weights (`renderers.render_depth`, `renderers.render_median_depth`)."""
+weights, or where it first becomes `FIRST_OPAQUE_LEVEL` opaque (`renderers.render_depth`,
+`render_median_depth`, `render_crossing_depth`)."""
+
+FIRST_OPAQUE_LEVEL = 0.25
+"""Opacity at which a ray's "first opaque" depth is read: a specular or transparent surface that
+stops a quarter of the light is a surface for the hand, although the median may lie behind it
+(in a reflection's virtual depth, or on the table under glass)."""
 
 
 def proposal_anneal(step: int, anneal_steps: int) -> float:
@@ -152,6 +159,9 @@ class NerfModel(nn.Module):
             "rgb": render_rgb(weights, rgb, background),
             "depth": render_depth(weights, bins),
             "median_depth": None if training else render_median_depth(weights, bins),
+            "first_opaque_depth": None
+            if training
+            else render_crossing_depth(weights, bins, FIRST_OPAQUE_LEVEL, normalize=False),
             "accumulation": render_accumulation(weights),
             "weights": weights,
             "bins": bins,
@@ -172,7 +182,9 @@ class NerfModel(nn.Module):
 
         Returns ``rgb`` (h, w, 3) float32 in [0, 1], ``depth`` (h, w) float32 expected z-depth in
         metres (0 where the ray misses the box), ``median_depth`` (h, w) the same for the median
-        (`renderers.render_median_depth`) and ``accumulation`` (h, w), with h = ceil(H / stride).
+        (`renderers.render_median_depth`), ``first_opaque_depth`` (h, w) where the ray first
+        becomes `FIRST_OPAQUE_LEVEL` opaque, and ``accumulation`` (h, w), with
+        h = ceil(H / stride).
         """
         dev = self.device
         vs = torch.arange(0, height, stride, device=dev, dtype=torch.float32)
@@ -186,17 +198,19 @@ class NerfModel(nn.Module):
         rgb = torch.zeros(n, 3, device=dev)
         depth = torch.zeros(n, device=dev)
         median = torch.zeros(n, device=dev)
+        opaque = torch.zeros(n, device=dev)
         acc = torch.zeros(n, device=dev)
         idx = hit.nonzero()[:, 0]
         for c in idx.split(chunk):
             out = self.render_rays(o[c], dirs[c], near[c], far[c])
             rgb[c], depth[c], acc[c] = out["rgb"], out["depth"], out["accumulation"]
-            median[c] = out["median_depth"]
+            median[c], opaque[c] = out["median_depth"], out["first_opaque_depth"]
         shape = vv.shape
         return {
             "rgb": rgb.view(*shape, 3).cpu().numpy(),
             "depth": depth.view(shape).cpu().numpy(),
             "median_depth": median.view(shape).cpu().numpy(),
+            "first_opaque_depth": opaque.view(shape).cpu().numpy(),
             "accumulation": acc.view(shape).cpu().numpy(),
         }
 
@@ -208,7 +222,7 @@ class NerfModel(nn.Module):
         width: int,
         stride: int = 1,
         min_accumulation: float = 0.5,
-        estimate: Literal["expected", "median"] = "expected",
+        estimate: Literal["expected", "median", "first-opaque"] = "expected",
     ) -> np.ndarray:
         """Z-depth (h, w) float32 in metres from an OpenCV camera, the `estimate` of each ray's
         weights; 0 = invalid (the ray misses the box or its opacity is below
@@ -216,5 +230,6 @@ class NerfModel(nn.Module):
         if estimate not in DEPTH_ESTIMATES:
             raise ValueError(f"depth estimate must be one of {DEPTH_ESTIMATES}, got {estimate!r}")
         out = self.render_image(cam2world_cv, intrinsic_cv, height, width, stride)
-        depth = out["depth"] if estimate == "expected" else out["median_depth"]
+        key = {"expected": "depth", "median": "median_depth", "first-opaque": "first_opaque_depth"}
+        depth = out[key[estimate]]
         return np.where(out["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)

@@ -52,20 +52,34 @@ def render_depth(weights: torch.Tensor, bins: torch.Tensor, normalize: bool = Tr
     return torch.minimum(torch.maximum(depth, bins[..., 0]), bins[..., -1])
 
 
+def render_crossing_depth(
+    weights: torch.Tensor, bins: torch.Tensor, level: float, normalize: bool = True
+) -> torch.Tensor:
+    """Z-depth (R,) where a ray's cumulative weight crosses `level`, interpolated linearly
+    inside the bin that crosses it. With `normalize` the weights are the ray's own (divided by
+    its accumulation): `level` 0.5 is the median; without, the cumulative weight is the ray's
+    opacity itself, and the depth is where the ray first becomes `level` opaque (the "first
+    opaque" surface Dex-NeRF reads transparent objects off). Rays that never cross it (no
+    weight at all, or less opacity than `level`) report the far end."""
+    acc = render_accumulation(weights)
+    scale = acc.clamp_min(1e-6)[..., None] if normalize else 1.0
+    cdf = torch.cumsum(weights, dim=-1) / scale  # (R, S)
+    last = weights.shape[-1] - 1
+    i = torch.searchsorted(cdf.contiguous(), torch.full_like(acc, level)[..., None]).clamp(max=last)
+    before = torch.where(i > 0, cdf.gather(-1, (i - 1).clamp_min(0)), 0.0)  # cdf below bin i
+    w = weights.gather(-1, i) / scale
+    frac = ((level - before) / w.clamp_min(1e-9)).clamp(0.0, 1.0)
+    lo, hi = bins.gather(-1, i), bins.gather(-1, i + 1)
+    depth = (lo + frac * (hi - lo)).squeeze(-1)
+    crossed = acc > 1e-6 if normalize else acc >= level
+    return torch.where(crossed, depth, bins[..., -1])
+
+
 def render_median_depth(weights: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
-    """Median z-depth (R,): where a ray's normalised cumulative weight crosses 1/2, interpolated
-    linearly inside the bin that crosses it; rays with no weight report the far end.
+    """Median z-depth (R,): where a ray's normalised cumulative weight crosses 1/2
+    (`render_crossing_depth`); rays with no weight report the far end.
 
     Unlike the expected depth it never lands between two surfaces: at an object's silhouette a
     ray that splits its weight between the object and the table behind reports one of them, not
     a point in the air between (expected depths there form a skirt around every object)."""
-    acc = render_accumulation(weights)
-    cdf = torch.cumsum(weights, dim=-1) / acc.clamp_min(1e-6)[..., None]  # (R, S)
-    last = weights.shape[-1] - 1
-    i = torch.searchsorted(cdf.contiguous(), torch.full_like(acc, 0.5)[..., None]).clamp(max=last)
-    before = torch.where(i > 0, cdf.gather(-1, (i - 1).clamp_min(0)), 0.0)  # cdf below bin i
-    w = weights.gather(-1, i) / acc.clamp_min(1e-6)[..., None]
-    frac = ((0.5 - before) / w.clamp_min(1e-9)).clamp(0.0, 1.0)
-    lo, hi = bins.gather(-1, i), bins.gather(-1, i + 1)
-    depth = (lo + frac * (hi - lo)).squeeze(-1)
-    return torch.where(acc > 1e-6, depth, bins[..., -1])
+    return render_crossing_depth(weights, bins, 0.5)

@@ -11,21 +11,11 @@ import pytest
 
 from benchmarks.decision_benchmark import main
 from rgbgrasp_env.protocol import read_jsonl, run_benchmark
-from rgbgrasp_env.protocol.config import ProtocolConfig, method_spec
 from rgbgrasp_env.protocol.decision_states import read_states
 from rgbgrasp_env.protocol.diagnosis import KINDS
+from tests.tiny import tiny_config
 
-LOGGED = ProtocolConfig(
-    policies=(method_spec("gt-depth"), method_spec("rgbd-fused")),
-    scenes=("pile",),
-    materials=("mixed",),
-    rounds=2,
-    seed=1,
-    num_objects=3,
-    num_views=3,
-    image_size=(48, 64),
-    robot="flying",
-)
+LOGGED = tiny_config(("gt-depth", "rgbd-fused"))
 OBSERVATION = ["--num-views", "3", "--image-size", "48", "64", "--robot", "flying"]
 
 

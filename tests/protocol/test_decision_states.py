@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from rgbgrasp_env.protocol import load_runs, make_env, round_key, run_benchmark
-from rgbgrasp_env.protocol.config import ProtocolConfig, method_spec
 from rgbgrasp_env.protocol.decision_states import (
     DecisionState,
     capture_state,
@@ -22,18 +21,9 @@ from rgbgrasp_env.protocol.decision_states import (
     write_states,
 )
 from rgbgrasp_env.scene_state import ObjectStateError, object_state
+from tests.tiny import tiny_config
 
-TINY = ProtocolConfig(
-    policies=(method_spec("gt-depth"),),
-    scenes=("pile",),
-    materials=("mixed",),
-    rounds=2,
-    seed=1,
-    num_objects=3,
-    num_views=3,
-    image_size=(48, 64),
-    robot="flying",
-)
+TINY = tiny_config(("gt-depth",))
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ from rgbgrasp_agent.nerf.fields import trunc_exp
 from rgbgrasp_agent.nerf.renderers import (
     compute_weights,
     render_accumulation,
+    render_crossing_depth,
     render_depth,
     render_median_depth,
     render_rgb,
@@ -91,3 +92,16 @@ def test_median_depth_picks_a_surface_where_the_expected_depth_floats_between():
     torch.testing.assert_close(median[0], torch.tensor(2.0 + 0.1 * (0.1 / 0.6)))
     torch.testing.assert_close(median[1], torch.tensor(1.05))
     assert median[2] == 3.0  # no weight: the far end, as the expected depth
+
+
+def test_first_opaque_depth_stops_at_a_faint_surface_in_front():
+    # A reflection or a pane of glass: 0.3 of the light stops at 1 m, the rest at 2 m behind.
+    bins = torch.linspace(0.0, 3.0, 31).expand(3, 31)
+    w = torch.zeros(3, 30)
+    w[0, 10], w[0, 20] = 0.3, 0.7
+    w[1, 10] = 0.2  # too faint to be opaque: no crossing
+    first = render_crossing_depth(w, bins, 0.25, normalize=False)
+    assert render_median_depth(w, bins)[0] > 2.0  # the median is behind the faint surface
+    torch.testing.assert_close(first[0], torch.tensor(1.0 + 0.1 * (0.25 / 0.3)))
+    assert first[1] == 3.0 and first[2] == 3.0  # never 0.25 opaque: the far end
+    torch.testing.assert_close(render_crossing_depth(w, bins, 0.5), render_median_depth(w, bins))

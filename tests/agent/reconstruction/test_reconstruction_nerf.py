@@ -68,6 +68,11 @@ def test_cloud_and_depth_maps_use_the_chosen_depth_estimate(obs):
     rec.depth_estimate = "expected"
     expected = rec.depth_maps(stride=4)[0]
     assert median.shape == expected.shape and not np.array_equal(median, expected)
+    rec.depth_estimate = "first-opaque"
+    first = rec.depth_maps(stride=4)[0]
+    both = (first > 0) & (median > 0)
+    # A ray is a quarter opaque no later than it is half its weight's way through.
+    assert both.any() and (first[both] <= median[both] + 1e-5).all()
     with pytest.raises(ValueError, match="depth_estimate"):
         NerfReconstructor(_tiny_config(), WORKSPACE, depth_estimate="mode")
 
