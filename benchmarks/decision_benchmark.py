@@ -317,12 +317,16 @@ def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: s
     return rows
 
 
-def paired(lines: Sequence[dict], cells: Sequence[tuple[str, str]]) -> list[dict]:
-    """Per cell and over all cells, each variant against each reference (`REFERENCES`; a
+def paired(
+    lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: str | None = None
+) -> list[dict]:
+    """Per cell and over all cells, each variant against each reference (`REFERENCES`, then
+    the `chosen` variant, so every variant tried is set against the agent's default; a
     reference against the ones before it only) on the states both decided: the difference in
     success rate and its 95 % interval (`statistics.paired_proportion_difference`: the pairs'
     correlation counts)."""
     variants = list(dict.fromkeys(line["variant"] for line in lines))
+    references = tuple(dict.fromkeys([*REFERENCES, *([chosen] if chosen else [])]))
     success = {(x["variant"], x["state"]): x["outcome"] == "success" for x in lines}
     rows = []
     for cell in [*cells, (ALL, ALL)]:
@@ -330,10 +334,10 @@ def paired(lines: Sequence[dict], cells: Sequence[tuple[str, str]]) -> list[dict
             name: [x["state"] for x in lines if x["variant"] == name and _in(x, cell)]
             for name in variants
         }
-        for reference in REFERENCES:
+        for reference in references:
             if not ids.get(reference):
                 continue
-            earlier = REFERENCES[: REFERENCES.index(reference) + 1]
+            earlier = references[: references.index(reference) + 1]
             for name in variants:
                 if name in earlier:  # itself, or the mirror of a row already there
                     continue
@@ -388,7 +392,8 @@ NOTES = (
     "with scene and materials 'all' pool every cell."
 )
 PAIRED_NOTES = (
-    "Each variant against gt-depth and against rgbd-fused on the states both decided: "
+    "Each variant against gt-depth, against rgbd-fused and against the chosen variant (the "
+    "agent's default) on the states both decided: "
     "`difference` = success_rate - reference_success_rate, with its 95 % interval (MOVER with "
     "the pairs' correlation, `statistics.paired_proportion_difference`); `significant` when "
     "the interval excludes 0."
@@ -434,7 +439,7 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
     )
     write_results(
         f"{RESULTS_NAME}_paired",
-        paired(lines, cells),
+        paired(lines, cells, chosen),
         "Decision-level benchmark: paired differences in success on the same states",
         results,
         PAIRED_NOTES,
