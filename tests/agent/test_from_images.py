@@ -390,13 +390,13 @@ def test_the_exported_observation_gives_the_simulators_grasp(round_trip, method,
 
     env, obs, folder = round_trip
     agent = make_agent(
-        method, env.unwrapped.workspace, hand=SIMULATED_PANDA_HAND, reconstructor_options=options
+        method, env.unwrapped.workspace, hand=env.unwrapped.hand, reconstructor_options=options
     )
     torch.manual_seed(0)
     in_simulator = agent.decide(obs)
     torch.manual_seed(0)
     grasps, plan = grasps_from_folder(folder, method=method, reconstructor_options=options)
-    assert plan.scene.hand == SIMULATED_PANDA_HAND  # from the folder's rgbgrasp key
+    assert plan.scene.hand == env.unwrapped.hand  # from the folder's rgbgrasp key
     assert in_simulator.grasp is not None and plan.grasp is not None
     _same_grasp(plan.grasp, in_simulator.grasp)
     # PNG images and JSON poses come back exactly: the same input, the same grasp to the bit.

@@ -46,7 +46,7 @@ def test_transforms_json_is_nerfstudio_format_with_opengl_poses(observation, exp
     # nerfstudio's principal point: the top-left pixel's centre at 0.5, ours at 0
     assert (meta["fl_x"], meta["cx"], meta["cy"]) == (k[0, 0], k[0, 2] + 0.5, k[1, 2] + 0.5)
     assert meta["depth_unit_scale_factor"] == 0.001
-    assert meta["rgbgrasp"]["hand"] == "simulated"
+    assert meta["rgbgrasp"]["hand"] == "panda"  # the environment's default, the real hand
     assert meta["rgbgrasp"]["workspace"] == {"lower": list(workspace.lower), "size": 0.3}
     assert len(meta["frames"]) == len(obs["rgb"])
     for frame, T in zip(meta["frames"], obs["cam2world_cv"], strict=True):
@@ -69,7 +69,7 @@ def test_the_reader_gets_the_observation_back(observation, exported: Path):
     # millimetre PNGs: at most half a millimetre lost, invalid pixels stay invalid
     assert np.max(np.abs(capture.depth - obs["sensor_depth"])) <= 0.0005 + 1e-6
     np.testing.assert_array_equal(capture.depth == 0, obs["sensor_depth"] == 0)
-    assert capture.workspace == workspace and capture.hand == "simulated"
+    assert capture.workspace == workspace and capture.hand == "panda"
     assert capture.notes == []
 
 

@@ -31,7 +31,9 @@ from rgbgrasp_env.trajectories import TrajectoryConfig, circular_trajectory
 from rgbgrasp_task.workspace import Workspace
 
 COMMITTED_RUNS = sorted(
-    p.parent for p in (Path(__file__).parents[2] / "benchmarks/results/runs").glob("**/config.json")
+    p.parent
+    for p in (Path(__file__).parents[2] / "benchmarks/results/runs").glob("**/config.json")
+    if (p.parent / "rounds.jsonl").is_file()  # clutter-removal runs, not the decision benchmark's
 )
 
 
