@@ -80,6 +80,7 @@ from rgbgrasp_agent.capture.outputs import (
 from rgbgrasp_agent.policy import METHODS, Plan, feasible, make_agent
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand import hand_name as named_hand
 from rgbgrasp_task.options import parse_options
 from rgbgrasp_task.workspace import Workspace, WorkspaceLike
 
@@ -121,7 +122,7 @@ def resolve_hand(hand: str | HandGeometry | None, capture: Capture | None = None
 
 def hand_name(hand: HandGeometry) -> str:
     """The `HANDS` name of `hand`, or "custom"."""
-    return next((name for name, h in HANDS.items() if h == hand), "custom")
+    return named_hand(hand) or "custom"
 
 
 def rank_grasps(

@@ -38,22 +38,21 @@ import cv2
 import numpy as np
 
 from rgbgrasp_task.frames import gl_from_cv, nerfstudio_from_intrinsic_cv
-from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand import HANDS, HandGeometry, hand_name
 from rgbgrasp_task.workspace import Workspace, WorkspaceLike
 
 DEPTH_UNIT_SCALE = 0.001
 """Metres per unit of the depth PNGs (millimetres)."""
-HAND_NAMES = ("simulated", "panda")
-"""The hands `rgbgrasp_agent.from_images` knows by name: the environment's former 1.75x fingers
-(`SIMULATED_PANDA_HAND`), the real Franka hand (`PANDA_HAND`, the environment's default)."""
+HAND_NAMES = tuple(HANDS)
+"""The hands `rgbgrasp_agent.from_images` knows by name (`rgbgrasp_task.hand.HANDS`)."""
 
 
 def hand_name_of(hand: HandGeometry) -> str:
     """The `HAND_NAMES` name of an environment's hand (`env.unwrapped.hand`)."""
-    names = {SIMULATED_PANDA_HAND: "simulated", PANDA_HAND: "panda"}
-    if hand not in names:
+    name = hand_name(hand)
+    if name is None:
         raise ValueError(f"no export name for the hand {hand}: use one of {HAND_NAMES}")
-    return names[hand]
+    return name
 
 
 def depth_to_mm_png(depth_m: np.ndarray) -> np.ndarray:

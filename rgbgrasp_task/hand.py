@@ -77,3 +77,13 @@ SIMULATED_PANDA_HAND = HandGeometry(
 along and across the finger (longer and broader fingers; measured on the model, not taken from
 the datasheet), with the TCP where the environment puts it for them: the hand of
 `fingers="gymnasium-robotics"` and of every run logged before that option."""
+
+
+HANDS: dict[str, HandGeometry] = {"panda": PANDA_HAND, "simulated": SIMULATED_PANDA_HAND}
+"""Hands by the name a capture folder's `rgbgrasp.hand` (or `--hand`) gives: the real Franka
+hand (the environment's default), and the environment's former 1.75x fingers."""
+
+
+def hand_name(hand: HandGeometry) -> str | None:
+    """The `HANDS` name of `hand`; None for a hand without one."""
+    return next((name for name, h in HANDS.items() if h == hand), None)

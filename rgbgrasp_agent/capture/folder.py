@@ -46,13 +46,10 @@ import cv2
 import numpy as np
 
 from rgbgrasp_task.frames import cv_from_gl, intrinsic_cv_from_nerfstudio, project
-from rgbgrasp_task.hand import PANDA_HAND, SIMULATED_PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand import HANDS
 from rgbgrasp_task.workspace import Workspace
 
 TRANSFORMS_FILE = "transforms.json"
-HANDS: dict[str, HandGeometry] = {"panda": PANDA_HAND, "simulated": SIMULATED_PANDA_HAND}
-"""Hands by the name a capture's `rgbgrasp.hand` or `--hand` gives: the real Franka hand, and
-this project's simulated one."""
 DEFAULT_DEPTH_UNIT_SCALE = 0.001
 """Metres per unit of an integer depth image whose scale the capture does not state (mm)."""
 ROTATION_TOLERANCE = 1e-3
