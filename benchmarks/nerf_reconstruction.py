@@ -37,6 +37,7 @@ import torch
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.depth_prior import load_depth_prior
 from rgbgrasp_agent.nerf import NerfTrainer, Views, preset
+from rgbgrasp_agent.nerf.model import DEPTH_ESTIMATES
 from rgbgrasp_agent.nerf.views import Box
 from rgbgrasp_agent.reconstruction.nerf import (
     NerfReconstruction,
@@ -182,7 +183,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument(
         "--depth-estimate",
-        choices=["median", "expected"],
+        choices=DEPTH_ESTIMATES,
         default="median",
         help="the rays' depth that RMSE and cloud measure (the agent's cloud uses the median)",
     )

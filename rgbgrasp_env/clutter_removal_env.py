@@ -59,7 +59,8 @@ QUATERNION_NORM_TOLERANCE = 1e-2
 CAPTURE_CLEARANCE_M = 0.02
 """Default of `capture_clearance`: how far the robot must stay from the clutter while capturing."""
 CAPTURE_MOVE_TOLERANCE = (0.002, 2.0)
-"""(metres, degrees): an object that moves more during a capture is reported as moved."""
+"""(metres, degrees): an object that moves more during a capture, or during a grasp attempt
+(other than the lifted one), is reported as moved."""
 
 
 class TrajectoryUnreachableError(RuntimeError):
@@ -175,7 +176,10 @@ class ClutterRemovalEnv(gym.Env):
       `rgbgrasp_env.trajectories.trajectory_label`), `view_range_deg` (the angle the views sweep
       about the scene), `target_cam2world_cv` (the poses asked for);
     - `capture_moved_objects`: the objects the last capture moved, a list of {"index",
-      "name", "distance_m", "rotation_deg", "lost"} (empty when none did or no capture ran).
+      "name", "distance_m", "rotation_deg", "lost"} (empty when none did or no capture ran);
+      `grasp_moved_objects` (from `step`): the same for the objects the grasp attempt moved,
+      the lifted one left out, measured after the scene settled (empty for "no_grasp"): how
+      much a failed grasp disturbs the clutter the next decision sees.
     Every array in `info` (and in the observation) is a fresh copy, never shared with the
     env, with another step's `info` or with the caller's trajectory array.
 
@@ -404,12 +408,14 @@ class ClutterRemovalEnv(gym.Env):
         timing: dict[str, float] = {}
         if no_grasp:
             info["outcome"] = "no_grasp"
-            info.update(self._round_info(), capture_moved_objects=[])
+            info.update(self._round_info(), capture_moved_objects=[], grasp_moved_objects=[])
             info["timing"] = timing
             return _copy_obs(self._obs), 0.0, True, False, info
 
         self._counts["attempts"] += 1
         t0 = time.perf_counter()
+        on_table = np.flatnonzero(world.present)
+        poses_before = [world.object_pose(int(i)) for i in on_table]
         problem = self._check_grasp(grasp_pose, width)
         if problem:
             success, info["failure_reason"], info["invalid_action"] = (
@@ -435,7 +441,13 @@ class ClutterRemovalEnv(gym.Env):
         t1 = time.perf_counter()
         self._return_home()
         settle(world, robot.hold_step)
-        self._counts["objects_lost"] += len(world.remove_objects_outside(self.workspace))
+        others = [k for k, i in enumerate(on_table) if world.present[i]]  # not the lifted one
+        moved = self._moved_objects(on_table[others], [poses_before[k] for k in others])
+        lost = world.remove_objects_outside(self.workspace)
+        self._counts["objects_lost"] += len(lost)
+        for entry in moved:
+            entry["lost"] = entry["index"] in lost
+        info["grasp_moved_objects"] = moved
         timing["settle_s"] = time.perf_counter() - t1
 
         self._consecutive_failures = 0 if success else self._consecutive_failures + 1

@@ -152,12 +152,23 @@ class NerfField(nn.Module):
         """Density (N,) per normalised unit at world points x (N, 3)."""
         return self._density_and_features(x)[0]
 
-    def forward(self, x: torch.Tensor, d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Density (N,) and colour (N, 3) in [0, 1] at world points x (N, 3), directions d."""
-        sigma, geo = self._density_and_features(x)
+    def encode_directions(self, d: torch.Tensor) -> torch.Tensor:
+        """The colour MLP's view input (N, 16) for directions d (N, 3), any length: degree-3
+        spherical harmonics of the unit direction, or zeros without view dependence."""
         sh = spherical_harmonics_deg3(torch.nn.functional.normalize(d, dim=-1))
-        if not self.config.view_dependence:
-            sh = torch.zeros_like(sh)
+        return sh if self.config.view_dependence else torch.zeros_like(sh)
+
+    def forward(
+        self, x: torch.Tensor, d: torch.Tensor | None, encoded_d: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Density (N,) and colour (N, 3) in [0, 1] at world points x (N, 3), directions d.
+
+        `encoded_d` (N, 16), if given, is `encode_directions(d)` computed by the caller (once
+        per ray rather than once per sample: per sample it was ~5 % of a training step) and `d`
+        is not read.
+        """
+        sigma, geo = self._density_and_features(x)
+        sh = self.encode_directions(d) if encoded_d is None else encoded_d
         with mlp_autocast(x.device, self.config.mlp_dtype):
             rgb = self.color_mlp(torch.cat([geo, sh], dim=-1))
         return sigma, torch.sigmoid(rgb.float())

@@ -8,6 +8,7 @@
 // slice of the table gradient and no atomics are needed. Both are deterministic.
 #include <torch/extension.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -108,6 +109,10 @@ void backward_impl(const float* x, const float* grad_out, const int32_t* res, fl
     const int r = res[l];
     const bool dense = static_cast<int64_t>(r + 1) * (r + 1) * (r + 1) <= t;
     float* g = grad_table + static_cast<int64_t>(l) * t * F;
+    // Zeroed here, by the thread that fills it, rather than by torch::zeros beforehand: the
+    // slice is then already in this core's cache when the scatter-adds start (a separate fill
+    // of the whole table measured ~6 % of a training step).
+    std::fill(g, g + t * F, 0.f);
     Corners c;
     for (int64_t i = 0; i < n; ++i) {
       const float* go = grad_out + i * levels * F + l * F;
@@ -158,7 +163,7 @@ torch::Tensor hashgrid_backward(torch::Tensor x, torch::Tensor grad_out, torch::
   const int64_t n = x.size(0);
   const int levels = static_cast<int>(res.numel());
   TORCH_CHECK(grad_out.size(0) == n && grad_out.size(1) == levels * feats, "grad shape mismatch");
-  auto grad_table = torch::zeros({levels, table_size, feats}, x.options());
+  auto grad_table = torch::empty({levels, table_size, feats}, x.options());  // zeroed per level
   DISPATCH_F(static_cast<int>(feats),
              backward_impl<F>(x.data_ptr<float>(), grad_out.data_ptr<float>(),
                               res.data_ptr<int32_t>(), grad_table.data_ptr<float>(), n, levels,
@@ -166,7 +171,11 @@ torch::Tensor hashgrid_backward(torch::Tensor x, torch::Tensor grad_out, torch::
   return grad_table;
 }
 
+// Both release the GIL while they run (they touch only tensor memory), as PyTorch's own
+// operators do: other Python threads (a second trainer, a simulator) run meanwhile.
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
-  m.def("forward", &hashgrid_forward, "hash-grid encoding forward (CPU)");
-  m.def("backward", &hashgrid_backward, "hash-grid encoding backward w.r.t. the table (CPU)");
+  m.def("forward", &hashgrid_forward, "hash-grid encoding forward (CPU)",
+        py::call_guard<py::gil_scoped_release>());
+  m.def("backward", &hashgrid_backward, "hash-grid encoding backward w.r.t. the table (CPU)",
+        py::call_guard<py::gil_scoped_release>());
 }

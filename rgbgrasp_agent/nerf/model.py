@@ -22,6 +22,7 @@ from .renderers import (
     render_crossing_depth,
     render_depth,
     render_median_depth,
+    render_median_or_front_depth,
     render_rgb,
 )
 from .samplers import (
@@ -33,15 +34,28 @@ from .samplers import (
 )
 from .views import Box, camera_rays, intersect_box
 
-DEPTH_ESTIMATES = ("expected", "median", "first-opaque")
+DEPTH_ESTIMATES = ("expected", "median", "first-opaque", "median-or-front")
 """What `NerfModel.render_depth` can report per ray: the expected or the median z-depth of its
-weights, or where it first becomes `FIRST_OPAQUE_LEVEL` opaque (`renderers.render_depth`,
-`render_median_depth`, `render_crossing_depth`)."""
+weights, where it first becomes `FIRST_OPAQUE_LEVEL` opaque, or the median unless a sharp front
+lies well before it (`renderers.render_depth`, `render_median_depth`, `render_crossing_depth`,
+`render_median_or_front_depth` with the `FRONT_*` constants)."""
 
 FIRST_OPAQUE_LEVEL = 0.25
 """Opacity at which a ray's "first opaque" depth is read: a specular or transparent surface that
 stops a quarter of the light is a surface for the hand, although the median may lie behind it
 (in a reflection's virtual depth, or on the table under glass)."""
+
+
+FRONT_ONSET_LEVEL = 0.05
+"""Opacity at which a front starts (``median-or-front``)."""
+FRONT_MAX_RISE_M = 0.02
+"""A front rises from `FRONT_ONSET_LEVEL` to `FIRST_OPAQUE_LEVEL` opacity within this depth (m)."""
+FRONT_MIN_GAP_M = 0.01
+"""... and lies more than this before the median (m) for ``median-or-front`` to report it. The
+three were picked on four trained scenes' rays against true depth (pile and packed, diffuse and
+mixed): on glass the median lay over 1 cm behind the surface on 79 % of pixels and this rule on
+31 %; on diffuse objects it added 1.5 points of pixels over 1 cm in front of the surface
+(first-opaque added 10)."""
 
 
 def proposal_anneal(step: int, anneal_steps: int) -> float:
@@ -137,19 +151,21 @@ class NerfModel(nn.Module):
         else:
             bins = uniform_bins(near, far, sc.num_uniform_samples, training, generator)
         x = sample_points(origins, dirs, bins)  # (R, S, 3)
-        d = dirs[:, None, :].expand_as(x)
         r, s = x.shape[:2]
+        # all samples of a ray share its direction: encode it once per ray
+        sh = self.field.encode_directions(dirs)  # (R, 16)
+        sh = sh[:, None, :].expand(r, s, sh.shape[-1]).reshape(r * s, -1)
         if self.occupancy is not None and self.occupancy.updated:
             keep = self.occupancy.occupied(x.reshape(-1, 3))  # (R * S,)
             sigma = x.new_zeros(r * s)
             rgb = x.new_zeros(r * s, 3)
             if bool(keep.any()):
-                sig_k, rgb_k = self.field(x.reshape(-1, 3)[keep], d.reshape(-1, 3)[keep])
+                sig_k, rgb_k = self.field(x.reshape(-1, 3)[keep], None, sh[keep])
                 sigma = sigma.index_put((keep.nonzero()[:, 0],), sig_k)
                 rgb = rgb.index_put((keep.nonzero()[:, 0],), rgb_k)
             sigma, rgb = sigma.view(r, s), rgb.view(r, s, 3)
         else:
-            sigma, rgb = self.field(x.reshape(-1, 3), d.reshape(-1, 3))
+            sigma, rgb = self.field(x.reshape(-1, 3), None, sh)
             sigma, rgb = sigma.view(r, s), rgb.view(r, s, 3)
         sigma = sigma + self._table_density(x)
         weights = compute_weights(sigma, bin_deltas(dirs, bins, self.box))
@@ -162,6 +178,16 @@ class NerfModel(nn.Module):
             "first_opaque_depth": None
             if training
             else render_crossing_depth(weights, bins, FIRST_OPAQUE_LEVEL, normalize=False),
+            "median_or_front_depth": None
+            if training
+            else render_median_or_front_depth(
+                weights,
+                bins,
+                FIRST_OPAQUE_LEVEL,
+                FRONT_ONSET_LEVEL,
+                FRONT_MAX_RISE_M,
+                FRONT_MIN_GAP_M,
+            ),
             "accumulation": render_accumulation(weights),
             "weights": weights,
             "bins": bins,
@@ -183,7 +209,8 @@ class NerfModel(nn.Module):
         Returns ``rgb`` (h, w, 3) float32 in [0, 1], ``depth`` (h, w) float32 expected z-depth in
         metres (0 where the ray misses the box), ``median_depth`` (h, w) the same for the median
         (`renderers.render_median_depth`), ``first_opaque_depth`` (h, w) where the ray first
-        becomes `FIRST_OPAQUE_LEVEL` opaque, and ``accumulation`` (h, w), with
+        becomes `FIRST_OPAQUE_LEVEL` opaque, ``median_or_front_depth`` (h, w)
+        (`renderers.render_median_or_front_depth`), and ``accumulation`` (h, w), with
         h = ceil(H / stride).
         """
         dev = self.device
@@ -195,22 +222,20 @@ class NerfModel(nn.Module):
         o, dirs = camera_rays(pose, k, uu.reshape(-1), vv.reshape(-1))
         near, far, hit = intersect_box(o, dirs, self.box)
         n = o.shape[0]
+        keys = ("depth", "median_depth", "first_opaque_depth", "median_or_front_depth")
         rgb = torch.zeros(n, 3, device=dev)
-        depth = torch.zeros(n, device=dev)
-        median = torch.zeros(n, device=dev)
-        opaque = torch.zeros(n, device=dev)
         acc = torch.zeros(n, device=dev)
+        per_ray = {key: torch.zeros(n, device=dev) for key in keys}
         idx = hit.nonzero()[:, 0]
         for c in idx.split(chunk):
             out = self.render_rays(o[c], dirs[c], near[c], far[c])
-            rgb[c], depth[c], acc[c] = out["rgb"], out["depth"], out["accumulation"]
-            median[c], opaque[c] = out["median_depth"], out["first_opaque_depth"]
+            rgb[c], acc[c] = out["rgb"], out["accumulation"]
+            for key in keys:
+                per_ray[key][c] = out[key]
         shape = vv.shape
         return {
             "rgb": rgb.view(*shape, 3).cpu().numpy(),
-            "depth": depth.view(shape).cpu().numpy(),
-            "median_depth": median.view(shape).cpu().numpy(),
-            "first_opaque_depth": opaque.view(shape).cpu().numpy(),
+            **{key: v.view(shape).cpu().numpy() for key, v in per_ray.items()},
             "accumulation": acc.view(shape).cpu().numpy(),
         }
 
@@ -222,7 +247,7 @@ class NerfModel(nn.Module):
         width: int,
         stride: int = 1,
         min_accumulation: float = 0.5,
-        estimate: Literal["expected", "median", "first-opaque"] = "expected",
+        estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "expected",
     ) -> np.ndarray:
         """Z-depth (h, w) float32 in metres from an OpenCV camera, the `estimate` of each ray's
         weights; 0 = invalid (the ray misses the box or its opacity is below
@@ -230,6 +255,11 @@ class NerfModel(nn.Module):
         if estimate not in DEPTH_ESTIMATES:
             raise ValueError(f"depth estimate must be one of {DEPTH_ESTIMATES}, got {estimate!r}")
         out = self.render_image(cam2world_cv, intrinsic_cv, height, width, stride)
-        key = {"expected": "depth", "median": "median_depth", "first-opaque": "first_opaque_depth"}
+        key = {
+            "expected": "depth",
+            "median": "median_depth",
+            "first-opaque": "first_opaque_depth",
+            "median-or-front": "median_or_front_depth",
+        }
         depth = out[key[estimate]]
         return np.where(out["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)

@@ -68,7 +68,7 @@ class NerfReconstruction:
     """Rays less opaque than this give no point (floaters and empty space)."""
     config: PointCloudConfig = field(default_factory=PointCloudConfig)
     """Voxel, outlier and cap settings of the cloud."""
-    depth_estimate: Literal["expected", "median", "first-opaque"] = "median"
+    depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median"
     """Which depth of each ray's weights the cloud and `depth_maps` are made of
     (`NerfModel.render_depth`)."""
 
@@ -164,7 +164,9 @@ class NerfReconstructor:
         cloud_stride: pixel stride of the depth rendered for the point cloud.
         config_cloud: voxel, outlier and cap settings of the cloud.
         depth_estimate: the depth of each ray, "expected" or "median" (of its weights), or
-            "first-opaque" (where it first becomes `nerf.model.FIRST_OPAQUE_LEVEL` opaque). The
+            "first-opaque" (where it first becomes `nerf.model.FIRST_OPAQUE_LEVEL` opaque), or
+            "median-or-front" (the median, unless a sharp front lies well before it:
+            `nerf.renderers.render_median_or_front_depth`). The
             median is the default: expected depths at silhouettes lie in the air between an
             object and the table (a skirt that widens every object), and grasps placed on the
             skirt close on nothing. Top-3 grasps executed on 10 pile scenes' first
@@ -193,7 +195,7 @@ class NerfReconstructor:
         cloud_stride: int = 4,
         config_cloud: PointCloudConfig | None = None,
         warm_start_steps: int | None = None,
-        depth_estimate: Literal["expected", "median", "first-opaque"] = "median",
+        depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median",
         **config_overrides: Any,
     ) -> None:
         from rgbgrasp_agent.nerf import preset

@@ -80,6 +80,17 @@ def attempt_line(key: RoundKey, seed: int, attempt: int, step: Step) -> dict[str
         "outcome": info["outcome"],
         "failure_reason": decision.no_grasp_reason or info.get("failure_reason", ""),
         "grasped_object": info.get("grasped_object"),
+        # the other objects the attempt moved (env's `grasp_moved_objects`), for how much a
+        # failed grasp disturbs the next state
+        "moved_objects": [
+            {
+                "name": m["name"],
+                "distance_m": round(m["distance_m"], 6),
+                "rotation_deg": round(m["rotation_deg"], 3),
+                "lost": m["lost"],
+            }
+            for m in info.get("grasp_moved_objects", [])
+        ],
         "depth_rmse_m": None if step.depth_rmse_m is None else round(step.depth_rmse_m, 6),
         "timing": {**decision.timing, **info.get("timing", {})},
     }

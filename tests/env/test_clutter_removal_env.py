@@ -357,6 +357,34 @@ def test_an_object_pushed_out_during_a_capture_is_lost(monkeypatch):
     assert not info["gt_object_present"][i] and _counts_add_up(info)
 
 
+def test_objects_a_grasp_attempt_moves_are_reported(monkeypatch):
+    import rgbgrasp_env.clutter_removal_env as module
+
+    env = make(robot="flying", num_objects=2)
+    env.reset(seed=0)
+    world = env.unwrapped.world
+    i, j = (int(k) for k in np.flatnonzero(world.present)[:2])
+    still = world.object_pose(j)
+    execute = module.execute_grasp
+
+    def shove_then_execute(robot, world, *args, **kwargs):  # a hand that knocked object i
+        pose = world.object_pose(i)
+        world.set_object_pose(i, pose[:3, 3] + [0.03, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0])
+        mujoco.mj_forward(world.model, world.data)
+        return execute(robot, world, *args, **kwargs)
+
+    monkeypatch.setattr(module, "execute_grasp", shove_then_execute)
+    high = env.unwrapped.workspace.center + [0.0, 0.0, 0.12]  # closes on air
+    _, _, _, _, info = env.step(_grasp_action(high))
+    assert info["outcome"] == "failure"
+    moved = {e["index"]: e for e in info["grasp_moved_objects"]}
+    assert i in moved and not moved[i]["lost"] and moved[i]["distance_m"] > 0.02
+    if j not in moved:  # untouched neighbours are not reported
+        np.testing.assert_allclose(world.object_pose(j)[:3, 3], still[:3, 3], atol=0.002)
+    _, _, _, _, info = env.step(_invalid_action())  # refused: nothing moves
+    assert info["grasp_moved_objects"] == []
+
+
 def test_an_object_that_leaves_the_workspace_between_steps_is_lost():
     env = make(robot="flying", num_objects=2)
     _, start = env.reset(seed=0)
