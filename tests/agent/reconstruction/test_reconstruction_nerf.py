@@ -73,6 +73,12 @@ def test_cloud_and_depth_maps_use_the_chosen_depth_estimate(obs):
     both = (first > 0) & (median > 0)
     # A ray is a quarter opaque no later than it is half its weight's way through.
     assert both.any() and (first[both] <= median[both] + 1e-5).all()
+    rec.depth_estimate = "median-or-front"
+    front = rec.depth_maps(stride=4)[0]
+    # each ray reports one of the two, never anything between
+    valid = (front > 0) & both
+    assert valid.any()
+    assert np.all(np.isclose(front[valid], median[valid]) | np.isclose(front[valid], first[valid]))
     with pytest.raises(ValueError, match="depth_estimate"):
         NerfReconstructor(_tiny_config(), WORKSPACE, depth_estimate="mode")
 
