@@ -284,7 +284,8 @@ def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: s
     """One row per (variant, cell) and per variant over all cells: states decided, success
     rate with its 95 % Wilson interval (one decision per state, the states independent),
     failures of each kind and "no grasp" decisions (fractions of the states), mean seconds of
-    reconstruction (with its cloud), torch threads, and mean depth RMSE (m)."""
+    reconstruction (with its cloud), torch threads, mean depth RMSE (m), and the machines the
+    decisions ran on."""
     variants = list(dict.fromkeys(line["variant"] for line in lines))
     rows = []
     for cell in [*cells, (ALL, ALL)]:
@@ -313,6 +314,8 @@ def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: s
             row["threads"] = threads[0] if len(threads) == 1 else (threads or None)
             rmses = [x["depth_rmse_m"] for x in mine if x["depth_rmse_m"] is not None]
             row["depth_rmse_m"] = round(sum(rmses) / len(rmses), 6) if rmses else None
+            # reconstruct_s compares only within one machine (and one load on it)
+            row["machine"] = "; ".join(sorted({x.get("machine", "unknown") for x in mine}))
             rows.append(row)
     return rows
 

@@ -53,9 +53,10 @@ FRONT_MAX_RISE_M = 0.02
 FRONT_MIN_GAP_M = 0.01
 """... and lies more than this before the median (m) for ``median-or-front`` to report it. The
 three were picked on four trained scenes' rays against true depth (pile and packed, diffuse and
-mixed): on glass the median lay over 1 cm behind the surface on 79 % of pixels and this rule on
-31 %; on diffuse objects it added 1.5 points of pixels over 1 cm in front of the surface
-(first-opaque added 10)."""
+mixed). On one pile's glass objects the median lay over 1 cm behind the surface on 79 % of the
+pixels and this rule on 31 %; on a diffuse pile's objects it put 1.5 % more of the pixels over
+1 cm in front of the surface (first-opaque 10 % more). On the decision benchmark it scored as
+the median overall (`benchmarks/results/findings.md`), so it is not the default."""
 
 
 def proposal_anneal(step: int, anneal_steps: int) -> float:
