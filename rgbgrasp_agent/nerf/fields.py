@@ -164,8 +164,8 @@ class NerfField(nn.Module):
         """Density (N,) and colour (N, 3) in [0, 1] at world points x (N, 3), directions d.
 
         `encoded_d` (N, 16), if given, is `encode_directions(d)` computed by the caller (once
-        per ray rather than once per sample: per sample it was ~5 % of a training step) and `d`
-        is not read.
+        per ray rather than once per sample: 0.4 ms against 11 ms for a batch of 2048 rays of
+        16 samples, measured on a busy 2-core machine) and `d` is not read.
         """
         sigma, geo = self._density_and_features(x)
         sh = self.encode_directions(d) if encoded_d is None else encoded_d
