@@ -276,7 +276,8 @@ def _cells(states: Sequence[DecisionState]) -> list[tuple[str, str]]:
     return list(dict.fromkeys((s.scene, s.materials) for s in states))
 
 
-def _in(line: dict, cell: tuple[str, str]) -> bool:
+def in_cell(line: dict, cell: tuple[str, str]) -> bool:
+    """Whether a decision line belongs to `cell` (scene, materials); (ALL, ALL) holds all."""
     return cell == (ALL, ALL) or (line["scene"], line["materials"]) == cell
 
 
@@ -290,7 +291,7 @@ def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: s
     rows = []
     for cell in [*cells, (ALL, ALL)]:
         for name in variants:
-            mine = [x for x in lines if x["variant"] == name and _in(x, cell)]
+            mine = [x for x in lines if x["variant"] == name and in_cell(x, cell)]
             if not mine:
                 continue
             n = len(mine)
@@ -334,7 +335,7 @@ def paired(
     rows = []
     for cell in [*cells, (ALL, ALL)]:
         ids = {
-            name: [x["state"] for x in lines if x["variant"] == name and _in(x, cell)]
+            name: [x["state"] for x in lines if x["variant"] == name and in_cell(x, cell)]
             for name in variants
         }
         for reference in references:

@@ -50,12 +50,12 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.decision_benchmark import ALL, RUN_DIR, STATES_FILE
+from benchmarks.decision_benchmark import ALL, RUN_DIR, STATES_FILE, in_cell
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import ProtocolConfig, RoundRunner, read_jsonl
 from rgbgrasp_env.protocol.config import config_from_json
 from rgbgrasp_env.protocol.decision_states import DecisionState, read_states, restore
-from rgbgrasp_env.protocol.records import machine_description, rewrite_jsonl
+from rgbgrasp_env.protocol.records import machine_description, moved_objects_line, rewrite_jsonl
 from rgbgrasp_env.protocol.replay import compared, logged_action
 from rgbgrasp_env.protocol.statistics import proportion_ci95, round4, round_interval
 
@@ -105,15 +105,7 @@ def replay_record(env: Any, state: DecisionState, record: Mapping[str, Any]) -> 
     restore(env, state)
     _, _, _, _, info = env.step(logged_action(record))
     logged, replayed = compared(record, info)
-    moved = [
-        {
-            "name": m["name"],
-            "distance_m": round(m["distance_m"], 6),
-            "rotation_deg": round(m["rotation_deg"], 3),
-            "lost": bool(m["lost"]),
-        }
-        for m in info["grasp_moved_objects"]
-    ]
+    moved = moved_objects_line(info["grasp_moved_objects"])
     return {
         **{k: record[k] for k in ("variant", "state", "scene", "materials", "grasp_pose")},
         "attempt": state.attempt,
@@ -174,10 +166,6 @@ def _cells(lines: Iterable[Mapping[str, Any]]) -> list[tuple[str, str]]:
     return [*dict.fromkeys((x["scene"], x["materials"]) for x in lines), (ALL, ALL)]
 
 
-def _in_cell(line: Mapping[str, Any], cell: tuple[str, str]) -> bool:
-    return cell == (ALL, ALL) or (line["scene"], line["materials"]) == cell
-
-
 def displacements(line: Mapping[str, Any]) -> list[float]:
     """Metres each reported other object moved in a replay."""
     return [m["distance_m"] for m in line["moved"]]
@@ -216,7 +204,7 @@ def disturbance(lines: Sequence[Mapping[str, Any]]) -> list[dict]:
                     for x in lines
                     if x["variant"] == variant
                     and x["logged"]["outcome"] == outcome
-                    and _in_cell(x, cell)
+                    and in_cell(x, cell)
                 ]
                 if group:
                     rows.append(

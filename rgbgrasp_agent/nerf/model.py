@@ -172,10 +172,11 @@ class NerfModel(nn.Module):
         weights = compute_weights(sigma, bin_deltas(dirs, bins, self.box))
         if background is None:
             background = self.background(origins, dirs)
+        median = None if training else render_median_depth(weights, bins)
         return {
             "rgb": render_rgb(weights, rgb, background),
             "depth": render_depth(weights, bins),
-            "median_depth": None if training else render_median_depth(weights, bins),
+            "median_depth": median,
             "first_opaque_depth": None
             if training
             else render_crossing_depth(weights, bins, FIRST_OPAQUE_LEVEL, normalize=False),
@@ -184,6 +185,7 @@ class NerfModel(nn.Module):
             else render_median_or_front_depth(
                 weights,
                 bins,
+                median,
                 FIRST_OPAQUE_LEVEL,
                 FRONT_ONSET_LEVEL,
                 FRONT_MAX_RISE_M,

@@ -88,6 +88,7 @@ def render_median_depth(weights: torch.Tensor, bins: torch.Tensor) -> torch.Tens
 def render_median_or_front_depth(
     weights: torch.Tensor,
     bins: torch.Tensor,
+    median: torch.Tensor,
     front_level: float,
     onset_level: float,
     max_rise_m: float,
@@ -99,8 +100,8 @@ def render_median_or_front_depth(
     `max_rise_m` of depth (a surface, not the slow haze of a poorly fitted field); when that
     front lies more than `min_gap_m` before the median, the ray's weight is split between it and
     something behind (a glass's front face and the table seen through it, a reflection's virtual
-    depth) and the front's depth is reported. Depths in metres, as `bins`."""
-    median = render_crossing_depth(weights, bins, 0.5)
+    depth) and the front's depth is reported. `median` (R,) is the rays' median depth
+    (`render_median_depth`, which the caller has anyway). Depths in metres, as `bins`."""
     onset = render_crossing_depth(weights, bins, onset_level, normalize=False)
     front = render_crossing_depth(weights, bins, front_level, normalize=False)
     sharp = (front - onset) < max_rise_m

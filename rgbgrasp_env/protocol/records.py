@@ -17,7 +17,7 @@ import functools
 import json
 import os
 import platform
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +64,20 @@ def machine_description() -> str:
     return f"{model}, {os.cpu_count()} cores, {platform.system()}"
 
 
+def moved_objects_line(moved: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The record of the other objects an attempt moved (the env's `grasp_moved_objects`):
+    name, distance (m), rotation (degrees), whether it left the workspace."""
+    return [
+        {
+            "name": m["name"],
+            "distance_m": round(m["distance_m"], 6),
+            "rotation_deg": round(m["rotation_deg"], 3),
+            "lost": bool(m["lost"]),
+        }
+        for m in moved
+    ]
+
+
 def attempt_line(key: RoundKey, seed: int, attempt: int, step: Step) -> dict[str, Any]:
     """The attempts.jsonl line of one step of a round."""
     decision, info = step.decision, step.info
@@ -80,17 +94,8 @@ def attempt_line(key: RoundKey, seed: int, attempt: int, step: Step) -> dict[str
         "outcome": info["outcome"],
         "failure_reason": decision.no_grasp_reason or info.get("failure_reason", ""),
         "grasped_object": info.get("grasped_object"),
-        # the other objects the attempt moved (env's `grasp_moved_objects`), for how much a
-        # failed grasp disturbs the next state
-        "moved_objects": [
-            {
-                "name": m["name"],
-                "distance_m": round(m["distance_m"], 6),
-                "rotation_deg": round(m["rotation_deg"], 3),
-                "lost": m["lost"],
-            }
-            for m in info.get("grasp_moved_objects", [])
-        ],
+        # for how much a failed grasp disturbs the next state
+        "moved_objects": moved_objects_line(info.get("grasp_moved_objects", [])),
         "depth_rmse_m": None if step.depth_rmse_m is None else round(step.depth_rmse_m, 6),
         "timing": {**decision.timing, **info.get("timing", {})},
     }

@@ -118,8 +118,8 @@ def test_median_or_front_depth_takes_a_sharp_front_but_not_a_haze():
     w[1, 10:30], w[1, 40] = 0.3 / 20, 0.7
     w[2, 30] = 0.95
     args = dict(front_level=0.25, onset_level=0.05, max_rise_m=0.02, min_gap_m=0.01)
-    depth = render_median_or_front_depth(w, bins, **args)
     median = render_median_depth(w, bins)
+    depth = render_median_or_front_depth(w, bins, median, **args)
     torch.testing.assert_close(depth[0], torch.tensor(0.1 + 0.005 * (0.25 / 0.3)))
     assert median[0] > 0.2  # the median saw through the glass
     torch.testing.assert_close(depth[1], median[1])  # a haze is no surface: the median
