@@ -183,7 +183,8 @@ class GraspingAgent:
         self, reconstruction: Reconstruction, obs: Mapping[str, np.ndarray]
     ) -> SceneEstimate:
         """The detector's view of `reconstruction`: its depth maps and cameras, and its cleaned
-        cloud built on first access."""
+        cloud built on first access, and its obstacle points where it has them."""
+        obstacle_points = getattr(reconstruction, "obstacle_points", None)
         return SceneEstimate(
             cam2world_cv=reconstruction.cam2world_cv,
             intrinsic_cv=reconstruction.intrinsic_cv,
@@ -193,6 +194,9 @@ class GraspingAgent:
             workspace=self.workspace,
             hand=self.hand,
             rgb=obs.get("rgb"),
+            obstacles=None
+            if obstacle_points is None
+            else lambda: PointCloud(obstacle_points(self.workspace)),
         )
 
     def decide(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:

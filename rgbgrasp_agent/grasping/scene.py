@@ -50,6 +50,9 @@ class SceneEstimate:
         workspace: where the clutter is and grasps may be.
         hand: the hand that executes the grasps.
         rgb: (V, H, W, 3) uint8 views, or None.
+        obstacles: `() -> PointCloud` of material the reconstruction is unsure of and that may
+            lie in front of the cloud's surfaces (`NerfReconstruction.obstacle_points`), called
+            on first access to `obstacle_cloud`; None where the reconstruction gives none.
     """
 
     def __init__(
@@ -63,6 +66,7 @@ class SceneEstimate:
         workspace: Workspace,
         hand: HandGeometry,
         rgb: np.ndarray | None = None,
+        obstacles: Callable[[], PointCloud] | None = None,
     ) -> None:
         self.cam2world_cv = np.asarray(cam2world_cv, dtype=float)
         self.intrinsic_cv = np.asarray(intrinsic_cv, dtype=float)
@@ -74,6 +78,8 @@ class SceneEstimate:
         self._depth_cache: dict[int, dict[int, np.ndarray]] = {}
         self._cloud_factory = cloud
         self._cloud: PointCloud | None = None
+        self._obstacles_factory = obstacles
+        self._obstacles: PointCloud | None = None
         self.cloud_seconds = 0.0
         """Seconds spent building the cloud (0 while nobody asked for it)."""
 
@@ -91,6 +97,14 @@ class SceneEstimate:
             self._cloud = self._cloud_factory()
             self.cloud_seconds = time.perf_counter() - start
         return self._cloud
+
+    @property
+    def obstacle_cloud(self) -> PointCloud | None:
+        """Points the hand should keep clear of but never grasp (world frame, metres), or None
+        where the reconstruction gives none; built on first access."""
+        if self._obstacles is None and self._obstacles_factory is not None:
+            self._obstacles = self._obstacles_factory()
+        return self._obstacles
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
         """{view index: z-depth map (m)} at pixels (stride * i, stride * j); cached per stride."""

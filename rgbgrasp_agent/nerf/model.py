@@ -40,6 +40,14 @@ weights, where it first becomes `FIRST_OPAQUE_LEVEL` opaque, or the median unles
 lies well before it (`renderers.render_depth`, `render_median_depth`, `render_crossing_depth`,
 `render_median_or_front_depth` with the `FRONT_*` constants)."""
 
+DEPTH_KEYS = {
+    "expected": "depth",
+    "median": "median_depth",
+    "first-opaque": "first_opaque_depth",
+    "median-or-front": "median_or_front_depth",
+}
+"""`NerfModel.render_image`'s key of each of `DEPTH_ESTIMATES`."""
+
 FIRST_OPAQUE_LEVEL = 0.25
 """Opacity at which a ray's "first opaque" depth is read: a specular or transparent surface that
 stops a quarter of the light is a surface for the hand, although the median may lie behind it
@@ -258,11 +266,5 @@ class NerfModel(nn.Module):
         if estimate not in DEPTH_ESTIMATES:
             raise ValueError(f"depth estimate must be one of {DEPTH_ESTIMATES}, got {estimate!r}")
         out = self.render_image(cam2world_cv, intrinsic_cv, height, width, stride)
-        key = {
-            "expected": "depth",
-            "median": "median_depth",
-            "first-opaque": "first_opaque_depth",
-            "median-or-front": "median_or_front_depth",
-        }
-        depth = out[key[estimate]]
+        depth = out[DEPTH_KEYS[estimate]]
         return np.where(out["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)

@@ -71,28 +71,68 @@ class NerfReconstruction:
     depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median"
     """Which depth of each ray's weights the cloud and `depth_maps` are made of
     (`NerfModel.render_depth`)."""
+    obstacle_gap_m: float | None = None
+    """None: `obstacle_points` is empty. Otherwise, at the cloud's pixels, a ray that became
+    `FIRST_OPAQUE_LEVEL` opaque more than this in front of the cloud's depth there (or that
+    gave the cloud no point at all) marks material where it first did: a reflection's or a
+    pane's front surface, an object's edge in front of the table behind it."""
+    _renders: dict[int, list[dict[str, np.ndarray]]] = field(
+        default_factory=dict, init=False, repr=False
+    )
 
     @property
     def image_size(self) -> tuple[int, int]:
         """(H, W) of the training views, pixels."""
         return self.height, self.width
 
+    def _cloud_renders(self) -> list[dict[str, np.ndarray]]:
+        """`NerfModel.render_image` of every training view at `cloud_stride`, rendered once
+        per stride for the cloud and the obstacle points."""
+        stride = self.cloud_stride
+        if stride not in self._renders:
+            self._renders[stride] = [
+                self.model.render_image(pose, self.intrinsic_cv, self.height, self.width, stride)
+                for pose in self.cam2world_cv
+            ]
+        return self._renders[stride]
+
+    def _cloud_depth(self, render: dict[str, np.ndarray]) -> np.ndarray:
+        """The cloud's z-depth (h, w) float32 of one view's render, 0 where it gives no point."""
+        from rgbgrasp_agent.nerf.model import DEPTH_KEYS
+
+        depth = render[DEPTH_KEYS[self.depth_estimate]]
+        return np.where(render["accumulation"] >= self.min_accumulation, depth, 0.0).astype(
+            np.float32
+        )
+
     def surface_points(self) -> np.ndarray:
         """(N, 3) world points of the depth rendered at every `cloud_stride`-th pixel of the
         training views, rays less opaque than `min_accumulation` left out; not cleaned."""
-        points = []
-        for pose in self.cam2world_cv:
-            depth = self.model.render_depth(
-                pose,
-                self.intrinsic_cv,
-                self.height,
-                self.width,
-                self.cloud_stride,
-                self.min_accumulation,
-                self.depth_estimate,
-            )
-            points.append(backproject(depth, pose, self.intrinsic_cv, self.cloud_stride))
+        points = [
+            backproject(self._cloud_depth(render), pose, self.intrinsic_cv, self.cloud_stride)
+            for pose, render in zip(self.cam2world_cv, self._cloud_renders(), strict=True)
+        ]
         return np.concatenate(points) if points else np.zeros((0, 3))
+
+    def obstacle_points(self, workspace: WorkspaceLike) -> np.ndarray:
+        """(K, 3) world points, metres, of material that may lie in front of the cloud's
+        surfaces (see `obstacle_gap_m`), cleaned like the cloud; empty when `obstacle_gap_m` is
+        None. A detector keeps the hand clear of them and grasps none of them."""
+        from rgbgrasp_agent.nerf.model import FIRST_OPAQUE_LEVEL
+
+        if self.obstacle_gap_m is None:
+            return np.zeros((0, 3))
+        points = []
+        for pose, render in zip(self.cam2world_cv, self._cloud_renders(), strict=True):
+            surface = self._cloud_depth(render)
+            front = render["first_opaque_depth"]
+            nearer = (render["accumulation"] >= FIRST_OPAQUE_LEVEL) & (
+                (surface == 0.0) | (front < surface - self.obstacle_gap_m)
+            )
+            depth = np.where(nearer, front, 0.0).astype(np.float32)
+            points.append(backproject(depth, pose, self.intrinsic_cv, self.cloud_stride))
+        raw = np.concatenate(points) if points else np.zeros((0, 3))
+        return clean_point_cloud(raw, workspace, self.config)
 
     def point_cloud(self, workspace: WorkspaceLike) -> np.ndarray:
         cloud = clean_point_cloud(self.surface_points(), workspace, self.config)
@@ -180,6 +220,9 @@ class NerfReconstructor:
             by `GraspingAgent.reset` at the start of a round) forgets the previous
             reconstruction; `benchmarks/studies/nerf_warm_start.py` measures it against
             from-scratch.
+        obstacle_gap_m: None (the default) gives no obstacle points; a gap in metres makes
+            `NerfReconstruction.obstacle_points` mark material where rays became opaque more
+            than that in front of the cloud's depth, for the detector's clearance checks only.
         **config_overrides: fields of the `NerfConfig` by dotted key (`trainer.steps=200`,
             `loss.rank_weight=0.05`), applied to the preset.
     """
@@ -196,6 +239,7 @@ class NerfReconstructor:
         config_cloud: PointCloudConfig | None = None,
         warm_start_steps: int | None = None,
         depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median",
+        obstacle_gap_m: float | None = None,
         **config_overrides: Any,
     ) -> None:
         from rgbgrasp_agent.nerf import preset
@@ -221,6 +265,9 @@ class NerfReconstructor:
                 f"depth_estimate must be one of {DEPTH_ESTIMATES}, got {depth_estimate!r}"
             )
         self.depth_estimate = depth_estimate
+        if obstacle_gap_m is not None and not obstacle_gap_m >= 0.0:
+            raise ValueError(f"obstacle_gap_m must be None or >= 0 metres, got {obstacle_gap_m}")
+        self.obstacle_gap_m = obstacle_gap_m
         self._previous: Any = None
 
     def reset(self) -> None:
@@ -261,4 +308,5 @@ class NerfReconstructor:
             self.cloud_stride,
             config=self.config_cloud,
             depth_estimate=self.depth_estimate,
+            obstacle_gap_m=self.obstacle_gap_m,
         )

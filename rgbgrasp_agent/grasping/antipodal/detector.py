@@ -54,7 +54,8 @@ class AntipodalGraspDetector:
     def detect(self, scene: SceneEstimate, *, seed: int | None = None) -> list[Grasp]:
         """Grasps on the scene's cloud, best first (`GraspDetector.detect`); [] for an empty
         cloud. Reads `scene.cloud` (points, and normals and colours where given),
-        `scene.workspace` and `scene.hand` (unless the constructor pinned a hand)."""
+        `scene.workspace`, `scene.hand` (unless the constructor pinned a hand) and
+        `scene.obstacle_cloud`."""
         cloud = scene.cloud
         if len(cloud.points) == 0:
             return []
@@ -65,6 +66,7 @@ class AntipodalGraspDetector:
             colors=cloud.colors,
             seed=seed,
             hand=scene.hand,
+            obstacles=None if scene.obstacle_cloud is None else scene.obstacle_cloud.points,
         )
 
     def detect_points(
@@ -76,6 +78,7 @@ class AntipodalGraspDetector:
         colors: np.ndarray | None = None,
         seed: int | None = None,
         hand: HandGeometry | None = None,
+        obstacles: np.ndarray | None = None,
     ) -> list[Grasp]:
         """Grasps on a world-frame cloud, best first; an empty list when nothing is graspable.
 
@@ -87,15 +90,20 @@ class AntipodalGraspDetector:
             seed: seeds the sampling (the config's `seed` where None).
             hand: the hand to plan for, unless the constructor pinned one; `PANDA_HAND` where
                 neither gives one.
+            obstacles: optional (K, 3) points the hand must clear (fingers on the way in, the
+                casing) but that are never contacts or the object between the fingers:
+                material the reconstruction is unsure of (`SceneEstimate.obstacle_cloud`).
         """
         points, normals, _ = validate_point_cloud(points, normals, colors)
+        if obstacles is not None and len(obstacles):
+            obstacles, _, _ = validate_point_cloud(obstacles, None, None)
         ws = Workspace.coerce(workspace)
         lower, upper = np.asarray(ws.lower), ws.upper
         cfg = self.config
         hand = self.hand_for(hand)
         rng = np.random.default_rng(cfg.seed if seed is None else seed)
 
-        cloud = object_cloud(points, normals, lower, upper, cfg)
+        cloud = object_cloud(points, normals, lower, upper, cfg, obstacles)
         if cloud is None:
             return []
         context = DetectionContext.build(cloud, self._directions, lower, upper, hand, cfg)

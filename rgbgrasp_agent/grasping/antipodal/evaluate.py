@@ -8,8 +8,9 @@ A candidate is dropped when the run is wider than the hand, when the columns the
 through on the way in hold material in front of the fingertips, when the fingertips reach less
 than `min_depth` past the run's first material, when a corner of the hand goes below the table,
 when the casing's footprint holds material in front of its face, or when the contacts fall
-outside the friction cone (`contacts.py`). Survivors are scored. Frames: world, metres; map
-reads are in cells of the maps' planes.
+outside the friction cone (`contacts.py`). Obstacle points (material the reconstruction is
+unsure of) count in the fingers' and the casing's checks only, never in the run. Survivors are
+scored. Frames: world, metres; map reads are in cells of the maps' planes.
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ class DetectionContext:
     """The hand of this call (the constructor's, the scene's or `PANDA_HAND`)."""
     cloud: ObjectCloud
     maps: FrontDepthMaps
+    obstacle_maps: FrontDepthMaps
+    """The maps of the object points and the obstacle points together, which the fingers'
+    sweep and the casing must clear; `maps` itself where there are no obstacle points."""
     grid: ProfileGrid
     depths: np.ndarray
     """(K,) fixed TCP offsets behind a contact, metres."""
@@ -64,12 +68,23 @@ class DetectionContext:
         maps = FrontDepthMaps.over_workspace(
             cloud.points, cloud.table_points, directions, lower, upper, hand, cfg
         )
+        obstacle_maps = maps
+        if len(cloud.obstacle_points):
+            obstacle_maps = FrontDepthMaps.over_workspace(
+                np.concatenate([cloud.points, cloud.obstacle_points]),
+                cloud.table_points,
+                directions,
+                lower,
+                upper,
+                hand,
+                cfg,
+            )
         depths = candidate_depths(hand) if cfg.depths is None else np.asarray(cfg.depths, float)
         # The table's points say which columns the cameras saw; without enough of them (a
         # cloud cropped above the table) no column can be judged unseen.
         judge_unseen = cfg.unseen_blocks_fingers and len(cloud.table_points) >= cfg.min_table_points
         grid = ProfileGrid.for_hand(hand, cfg)
-        return cls(cfg, hand, cloud, maps, grid, depths, judge_unseen)
+        return cls(cfg, hand, cloud, maps, obstacle_maps, grid, depths, judge_unseen)
 
 
 @dataclass(frozen=True)
@@ -114,7 +129,11 @@ def evaluate_batch(
     ok = runs.fits.copy()
     tally(counts, "width fits", ok)
     c = open_fingers(c, runs, hand, cfg)
-    ok &= fingers_free(c, runs, occupied | ray_unseen[ray], grid, hand)
+    blocked = occupied
+    if context.obstacle_maps is not context.maps:
+        ray_obstacle, _ = read_profiles(rays, context.obstacle_maps, grid, False)
+        blocked = ray_obstacle[ray] - c.c_depth[:, None].astype(np.float32) < hand.tip_z
+    ok &= fingers_free(c, runs, blocked | ray_unseen[ray], grid, hand)
     tally(counts, "fingers free", ok)
     c = measure_run(c, runs, front, occupied, grid, hand)
     ok &= hand.tip_z - c.material_front >= cfg.min_depth
@@ -125,7 +144,7 @@ def evaluate_batch(
     c = replace(c, position=c.tcp + c.shift[:, None] * c.y)
     c = c.take(corner_heights(c, hand).min(axis=1) >= context.cloud.floor_z)
     tally(counts, "above table", c)
-    c = c.take(casing_free(c, context.maps, hand, cfg))
+    c = c.take(casing_free(c, context.obstacle_maps, hand, cfg))
     tally(counts, "casing free", c)
     if len(c) == 0:
         return GraspFields.empty()

@@ -355,3 +355,60 @@ def test_an_empty_scene_cloud_gives_no_grasp(workspace):
     assert detector.detect(_scene(np.zeros((0, 3)), workspace)) == []
     with pytest.raises(ValueError, match="empty"):
         detector.detect_points(np.zeros((0, 3)), workspace)
+
+
+def test_obstacle_points_block_the_fingers_but_are_never_grasped(detector, workspace):
+    """Walls given as obstacle points (material the reconstruction is unsure of) reject the
+    grasps on the box between them as walls in the cloud do; a box made only of obstacle
+    points is never grasped; no obstacle points change nothing."""
+    walled = _walled_box(0.01, seed=8)
+    box_only = sample_scene(
+        [Primitive("box", (0.04, 0.10, 0.05), tuple(CENTRE), YAW)], 20000, np.random.default_rng(8)
+    )
+    free = detector.detect_points(box_only, workspace)
+    assert _narrow_grasps_on_box(free)
+    assert detector.detect_points(box_only, workspace, obstacles=np.zeros((0, 3))) == free
+    walls = walled[(walled[:, 2] > 0.005) & (np.abs((walled[:, :2] - CENTRE) @ NARROW[:2]) > 0.03)]
+    blocked = detector.detect_points(box_only, workspace, obstacles=walls)
+    assert _narrow_grasps_on_box(blocked) == []
+    for g in blocked:
+        assert not in_collision(walls, g, table_z=0.0, sweep=0.10, margin=-0.001)
+    # Obstacle points are never contacts: with the box given as obstacles only, the grasps
+    # are on the other object, away from the box.
+    other = Primitive("box", (0.04, 0.04, 0.05), (0.36, -0.1), 0.0)
+    two = sample_scene(
+        [Primitive("box", (0.04, 0.10, 0.05), tuple(CENTRE), YAW), other],
+        30000,
+        np.random.default_rng(8),
+    )
+    on_box = (np.linalg.norm(two[:, :2] - CENTRE, axis=1) < 0.07) & (two[:, 2] > 0.005)
+    both = detector.detect_points(two, workspace)
+    assert any(np.linalg.norm(g.position[:2] - CENTRE) < 0.05 for g in both)
+    elsewhere = detector.detect_points(two[~on_box], workspace, obstacles=two[on_box])
+    assert elsewhere
+    assert all(np.linalg.norm(g.position[:2] - CENTRE) > 0.07 for g in elsewhere)
+
+
+def test_detect_reads_the_scenes_obstacle_cloud(detector, workspace):
+    walled = _walled_box(0.01, seed=9)
+    walls = walled[(walled[:, 2] > 0.005) & (np.abs((walled[:, :2] - CENTRE) @ NARROW[:2]) > 0.03)]
+    box_only = walled[
+        (walled[:, 2] <= 0.005) | (np.abs((walled[:, :2] - CENTRE) @ NARROW[:2]) <= 0.03)
+    ]
+    scene = _scene(box_only, workspace)
+    assert scene.obstacle_cloud is None
+    scene = SceneEstimate(
+        cam2world_cv=np.eye(4)[None],
+        intrinsic_cv=np.eye(3),
+        image_size=(1, 1),
+        depth_maps=lambda stride: {},
+        cloud=lambda: PointCloud(box_only),
+        workspace=workspace,
+        hand=PANDA_HAND,
+        obstacles=lambda: PointCloud(walls),
+    )
+    assert detector.detect(scene, seed=3) == detector.detect_points(
+        box_only, workspace, seed=3, obstacles=walls
+    )
+    with pytest.raises(ValueError):
+        detector.detect_points(box_only, workspace, obstacles=np.full((4, 3), np.nan))

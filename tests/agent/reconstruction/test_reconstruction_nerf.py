@@ -100,3 +100,47 @@ def test_featureless_views_give_no_grasp_with_a_reason_and_no_training():
     assert all(not d.any() for d in plan.depth_maps(2).values())
     textured = np.random.default_rng(0).integers(0, 255, (3, 24, 32, 3), dtype=np.uint8)
     assert not featureless_views(textured)
+
+
+def test_obstacle_points_mark_fronts_before_the_cloud_and_reach_the_detector(obs):
+    from rgbgrasp_task.frames import backproject
+
+    plain = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3).reconstruct(obs)
+    assert plain.obstacle_points(WORKSPACE).shape == (0, 3)
+    # The cloud is the depth render_depth gives, rendered once for cloud and obstacles.
+    expected = np.concatenate(
+        [
+            backproject(
+                plain.model.render_depth(pose, plain.intrinsic_cv, 24, 32, 4, 0.7, "median"),
+                pose,
+                plain.intrinsic_cv,
+                4,
+            )
+            for pose in plain.cam2world_cv
+        ]
+    )
+    np.testing.assert_array_equal(plain.surface_points(), expected)
+
+    rec = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, obstacle_gap_m=0.0)
+    fronts = rec.reconstruct(obs)
+    np.testing.assert_array_equal(fronts.surface_points(), expected)  # the same seed's NeRF
+    obstacles = fronts.obstacle_points(WORKSPACE)
+    assert len(obstacles) > 0 and np.isfinite(obstacles).all()
+    fronts.obstacle_gap_m = 1.0  # only rays that gave the cloud nothing are left
+    assert len(fronts.obstacle_points(WORKSPACE)) < len(obstacles)
+
+    agent = GraspingAgent(rec, make_detector("antipodal"), WORKSPACE)
+    fronts.obstacle_gap_m = 0.0
+    scene = agent.scene_estimate(fronts, obs)
+    np.testing.assert_array_equal(scene.obstacle_cloud.points, obstacles)
+    with pytest.raises(ValueError, match="obstacle_gap_m"):
+        NerfReconstructor(_tiny_config(), WORKSPACE, obstacle_gap_m=-0.01)
+
+
+def test_depth_reconstructions_give_the_detector_no_obstacle_cloud(obs):
+    from rgbgrasp_agent.policy import make_agent
+
+    agent = make_agent("gt-depth", WORKSPACE)
+    depth = {**obs, "gt_depth": np.full((4, 24, 32), 0.5, np.float32)}
+    scene = agent.scene_estimate(agent.reconstructor.reconstruct(depth), obs)
+    assert scene.obstacle_cloud is None
