@@ -61,9 +61,9 @@ from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, rewri
 from rgbgrasp_env.protocol.run_dir import session_record
 from rgbgrasp_env.protocol.statistics import (
     excludes_zero,
+    made_reconstruction_seconds,
     paired_proportion_difference,
     proportion_ci95,
-    reconstruct_seconds,
     round4,
     round_interval,
 )
@@ -285,8 +285,8 @@ def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: s
     """One row per (variant, cell) and per variant over all cells: states decided, success
     rate with its 95 % Wilson interval (one decision per state, the states independent),
     failures of each kind and "no grasp" decisions (fractions of the states), mean seconds of
-    reconstruction (with its cloud), torch threads, mean depth RMSE (m), and the machines the
-    decisions ran on."""
+    reconstruction (with its cloud; None where every fit was loaded from a fit cache), torch
+    threads, mean depth RMSE (m), and the machines the decisions ran on."""
     variants = list(dict.fromkeys(line["variant"] for line in lines))
     rows = []
     for cell in [*cells, (ALL, ALL)]:
@@ -310,7 +310,8 @@ def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: s
                 failed = sum(x["outcome"] == "failure" and x["kind"] == kind for x in mine)
                 row[f"failed_{kind}"] = round4(failed / n)
             row["no_grasp"] = round4(sum(x["outcome"] == "no_grasp" for x in mine) / n)
-            row["reconstruct_s"] = round(sum(reconstruct_seconds(x["timing"]) for x in mine) / n, 3)
+            made = made_reconstruction_seconds([x["timing"] for x in mine])
+            row["reconstruct_s"] = round(sum(made) / len(made), 3) if made else None
             threads = sorted({x["threads"] for x in mine if x["threads"] is not None})
             row["threads"] = threads[0] if len(threads) == 1 else (threads or None)
             rmses = [x["depth_rmse_m"] for x in mine if x["depth_rmse_m"] is not None]

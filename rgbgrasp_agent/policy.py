@@ -230,6 +230,9 @@ class GraspingAgent:
             "detect_s": t2 - t1 - scene.cloud_seconds,
             "select_s": time.perf_counter() - t2,
         }
+        if getattr(reconstruction, "reused", False):
+            # Loaded, not made (`NerfReconstructor(fit_cache=...)`): not a reconstruction time.
+            timing["reconstruction_reused"] = 1.0
         if grasp is None:
             if failed:
                 reason = failed

@@ -7,7 +7,7 @@ from collections import Counter
 from collections.abc import Sequence
 
 from rgbgrasp_env.protocol.records import round_key
-from rgbgrasp_env.protocol.statistics import reconstruct_seconds, round4
+from rgbgrasp_env.protocol.statistics import made_reconstruction_seconds, round4
 
 NOT_RECORDED = "machine not recorded"
 
@@ -43,7 +43,7 @@ def seconds_by_machine(rounds: Sequence[dict], attempts: Sequence[dict]) -> list
     round_counts = Counter((key[0], key[3], where) for key, where in machine.items())
     rows = []
     for (method, trajectory, where), timing in sorted(groups.items()):
-        reconstruct = [reconstruct_seconds(t) for t in timing]
+        reconstruct = made_reconstruction_seconds(timing)
         detect = [t["detect_s"] for t in timing if "detect_s" in t]
         rows.append(
             {
@@ -52,8 +52,12 @@ def seconds_by_machine(rounds: Sequence[dict], attempts: Sequence[dict]) -> list
                 "machine": where,
                 "rounds": round_counts[(method, trajectory, where)],
                 "decisions": len(timing),
-                "reconstruct_s": round4(sum(reconstruct) / len(reconstruct)),
-                "reconstruct_s_median": round4(statistics.median(reconstruct)),
+                "reconstruct_s": round4(
+                    sum(reconstruct) / len(reconstruct) if reconstruct else None
+                ),
+                "reconstruct_s_median": round4(
+                    statistics.median(reconstruct) if reconstruct else None
+                ),
                 "detect_s": round4(sum(detect) / len(detect) if detect else None),
             }
         )

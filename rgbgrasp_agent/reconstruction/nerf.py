@@ -12,11 +12,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
 from rgbgrasp_agent.reconstruction.base import check_views
+from rgbgrasp_agent.reconstruction.fit_cache import FitCache, fit_key
 from rgbgrasp_task.frames import backproject
 from rgbgrasp_task.options import replace_nested
 from rgbgrasp_task.point_cloud import PointCloudConfig, clean_point_cloud
@@ -76,6 +78,9 @@ class NerfReconstruction:
     `FIRST_OPAQUE_LEVEL` opaque more than this in front of the cloud's depth there (or that
     gave the cloud no point at all) marks material where it first did: a reflection's or a
     pane's front surface, an object's edge in front of the table behind it."""
+    reused: bool = False
+    """Whether the fit was loaded from a `FitCache` instead of trained (its time then is not
+    a reconstruction time)."""
     _renders: dict[int, list[dict[str, np.ndarray]]] = field(
         default_factory=dict, init=False, repr=False
     )
@@ -223,6 +228,10 @@ class NerfReconstructor:
         obstacle_gap_m: None (the default) gives no obstacle points; a gap in metres makes
             `NerfReconstruction.obstacle_points` mark material where rays became opaque more
             than that in front of the cloud's depth, for the detector's clearance checks only.
+        fit_cache: a directory of fitted models (`fit_cache.FitCache`): a fit it holds for
+            the same views, config, steps and prior is loaded instead of trained, and each fit
+            trained is stored there. For studies that change only what is made of a fit; not
+            with `warm_start_steps`.
         **config_overrides: fields of the `NerfConfig` by dotted key (`trainer.steps=200`,
             `loss.rank_weight=0.05`), applied to the preset.
     """
@@ -240,6 +249,7 @@ class NerfReconstructor:
         warm_start_steps: int | None = None,
         depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median",
         obstacle_gap_m: float | None = None,
+        fit_cache: str | Path | None = None,
         **config_overrides: Any,
     ) -> None:
         from rgbgrasp_agent.nerf import preset
@@ -268,6 +278,11 @@ class NerfReconstructor:
         if obstacle_gap_m is not None and not obstacle_gap_m >= 0.0:
             raise ValueError(f"obstacle_gap_m must be None or >= 0 metres, got {obstacle_gap_m}")
         self.obstacle_gap_m = obstacle_gap_m
+        if fit_cache is not None and warm_start_steps is not None:
+            raise ValueError(
+                "fit_cache stores fits from scratch; it cannot be combined with warm_start_steps"
+            )
+        self.fit_cache = None if fit_cache is None else FitCache(fit_cache)
         self._previous: Any = None
 
     def reset(self) -> None:
@@ -289,14 +304,24 @@ class NerfReconstructor:
             # (phantom surfaces that a detector then grasps on), so it is not trained at all.
             return NoReconstruction(poses.copy(), k.copy(), (h, w), "featureless_views")
         warm = self.warm_start_steps is not None and self._previous is not None
-        model = fit(
-            Views(np.asarray(obs["rgb"]), poses, k),
-            self.prior,
-            self.nerf_config,
-            workspace=self.bounds,
-            steps=self.warm_start_steps if warm else self.steps,
-            init=self._previous if warm else None,
-        )
+        rgb = np.asarray(obs["rgb"])
+
+        def train() -> Any:
+            return fit(
+                Views(rgb, poses, k),
+                self.prior,
+                self.nerf_config,
+                workspace=self.bounds,
+                steps=self.warm_start_steps if warm else self.steps,
+                init=self._previous if warm else None,
+            )
+
+        reused = False
+        if self.fit_cache is None:
+            model = train()
+        else:
+            key = fit_key(rgb, poses, k, (self.nerf_config, self.bounds), self.steps, self.prior)
+            model, reused = self.fit_cache.fit(key, train)
         if self.warm_start_steps is not None:
             self._previous = model
         return NerfReconstruction(
@@ -309,4 +334,5 @@ class NerfReconstructor:
             config=self.config_cloud,
             depth_estimate=self.depth_estimate,
             obstacle_gap_m=self.obstacle_gap_m,
+            reused=reused,
         )

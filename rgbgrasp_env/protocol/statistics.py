@@ -221,9 +221,19 @@ def round4(value: float | None) -> float | None:
     return None if value is None else round(value, 4)
 
 
-def reconstruct_seconds(timing: Mapping) -> float:
-    """Seconds of a decision's reconstruction and its point cloud, from its `timing` field."""
+def reconstruct_seconds(timing: Mapping) -> float | None:
+    """Seconds of a decision's reconstruction and its point cloud, from its `timing` field;
+    None where the reconstruction was loaded, not made (`reconstruction_reused`: a study's
+    cached fit), which is no reconstruction time."""
+    if timing.get("reconstruction_reused"):
+        return None
     return timing.get("reconstruct_s", 0.0) + timing.get("cloud_s", 0.0)
+
+
+def made_reconstruction_seconds(timings: Sequence[Mapping]) -> list[float]:
+    """`reconstruct_seconds` of the decisions whose reconstruction was made, not loaded."""
+    seconds = [reconstruct_seconds(t) for t in timings]
+    return [s for s in seconds if s is not None]
 
 
 def summarize(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
@@ -262,7 +272,7 @@ def summarize(rounds: Sequence[dict], attempts: Sequence[dict]) -> list[dict]:
                     ratio_ci95([r["removed"] for r in rs], [r["objects"] for r in rs])
                 ),
                 "depth_rmse_m": round4(_mean(rmses)),
-                "reconstruct_s": round4(_mean([reconstruct_seconds(t) for t in timing])),
+                "reconstruct_s": round4(_mean(made_reconstruction_seconds(timing))),
                 "detect_s": round4(_mean([t["detect_s"] for t in timing if "detect_s" in t])),
             }
         )

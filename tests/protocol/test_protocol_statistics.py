@@ -9,6 +9,7 @@ import pytest
 from rgbgrasp_env.protocol.statistics import (
     Z975,
     excludes_zero,
+    made_reconstruction_seconds,
     mover_difference,
     outcomes,
     paired_comparisons,
@@ -16,6 +17,7 @@ from rgbgrasp_env.protocol.statistics import (
     paired_ratio_difference,
     proportion_ci95,
     ratio_ci95,
+    reconstruct_seconds,
     summarize,
     view_ranges,
     wilson_interval,
@@ -178,3 +180,12 @@ def test_view_ranges_come_from_the_records_and_any_circular_range_is_paired():
         ("circular-180", "circular-360"),
     ]
     assert all(r["success_rate_diff"] == 0.0 and r["paired_rounds"] == 2 for r in rows)
+
+
+def test_reused_reconstructions_have_no_reconstruction_time():
+    made = {"reconstruct_s": 20.0, "cloud_s": 0.5}
+    loaded = {"reconstruct_s": 0.1, "cloud_s": 0.5, "reconstruction_reused": 1.0}
+    assert reconstruct_seconds(made) == pytest.approx(20.5)
+    assert reconstruct_seconds(loaded) is None
+    assert made_reconstruction_seconds([made, loaded]) == [pytest.approx(20.5)]
+    assert made_reconstruction_seconds([loaded]) == []

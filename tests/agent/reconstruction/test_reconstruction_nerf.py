@@ -144,3 +144,27 @@ def test_depth_reconstructions_give_the_detector_no_obstacle_cloud(obs):
     depth = {**obs, "gt_depth": np.full((4, 24, 32), 0.5, np.float32)}
     scene = agent.scene_estimate(agent.reconstructor.reconstruct(depth), obs)
     assert scene.obstacle_cloud is None
+
+
+def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, tmp_path):
+    trained = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path)
+    first = trained.reconstruct(obs)
+    assert not first.reused and len(list(tmp_path.glob("*.pt"))) == 1
+    again = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path)
+    second = again.reconstruct(obs)
+    assert second.reused
+    np.testing.assert_array_equal(second.surface_points(), first.surface_points())
+    # Another step count, or other views, is another fit.
+    other = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2, fit_cache=tmp_path)
+    assert not other.reconstruct(obs).reused
+    flipped = {**obs, "rgb": obs["rgb"][:, ::-1].copy()}
+    assert not again.reconstruct(flipped).reused
+    assert len(list(tmp_path.glob("*.pt"))) == 3
+    agent = GraspingAgent(again, make_detector("antipodal"), WORKSPACE)
+    assert agent.decide(obs).timing["reconstruction_reused"] == 1.0
+    fresh = GraspingAgent(
+        NerfReconstructor(_tiny_config(), WORKSPACE, steps=1), make_detector("antipodal"), WORKSPACE
+    )
+    assert "reconstruction_reused" not in fresh.decide(obs).timing
+    with pytest.raises(ValueError, match="warm_start_steps"):
+        NerfReconstructor(_tiny_config(), WORKSPACE, fit_cache=tmp_path, warm_start_steps=5)

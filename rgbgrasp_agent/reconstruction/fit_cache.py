@@ -1,0 +1,84 @@
+"""A directory of fitted NeRFs, keyed by everything the fit is made of.
+
+A study that changes only what is made of a reconstruction (the detector, the depth read off the
+field, obstacle points) does not need to train again: `NerfReconstructor(fit_cache=DIR)` stores
+each fit it trains in DIR and loads it, instead of training, when the same fit is asked for
+again. The key is a SHA-256 digest of the views (rgb, poses, intrinsics), the `NerfConfig`, the
+steps, the prior's depth on the first view, and torch's version. It does not include the CPU or
+the thread count: the same inputs give slightly different models on different CPUs, and the
+cache returns whichever was trained first. A model is some 15 MB (its hash tables).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FIT_CACHE_VERSION = 1
+"""Bumped when what a stored fit holds changes; older entries are then ignored."""
+
+
+def fit_key(
+    rgb: np.ndarray,
+    cam2world_cv: np.ndarray,
+    intrinsic_cv: np.ndarray,
+    config: Any,
+    steps: int | None,
+    prior: Callable[[np.ndarray], np.ndarray] | None,
+) -> str:
+    """The hex digest naming one fit: views, config (its repr), steps, the prior's depth on the
+    first view (None: no prior), torch's version."""
+    import torch
+
+    digest = hashlib.sha256()
+    for array in (rgb, cam2world_cv, intrinsic_cv):
+        a = np.ascontiguousarray(array)
+        digest.update(f"{a.dtype}{a.shape}".encode())
+        digest.update(a.tobytes())
+    digest.update(repr(config).encode())
+    digest.update(f"steps={steps} torch={torch.__version__} v={FIT_CACHE_VERSION}".encode())
+    if prior is not None:
+        digest.update(np.ascontiguousarray(prior(np.asarray(rgb[0])), np.float32).tobytes())
+    return digest.hexdigest()
+
+
+class FitCache:
+    """Fitted models stored as `<directory>/<key>.pt` (the model and the seconds its fit took)."""
+
+    def __init__(self, directory: str | os.PathLike) -> None:
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+
+    def load(self, key: str) -> tuple[Any, float] | None:
+        """(model, seconds the fit took when it was trained), or None when `key` is not held."""
+        import torch
+
+        path = self.directory / f"{key}.pt"
+        if not path.is_file():
+            return None
+        entry = torch.load(path, weights_only=False)
+        return entry["model"], float(entry["fit_s"])
+
+    def fit(self, key: str, train: Callable[[], Any]) -> tuple[Any, bool]:
+        """The model stored under `key`, or `train()`'s, stored there; and whether it was
+        loaded. Written to a temporary file first, so a crash leaves no torn entry."""
+        held = self.load(key)
+        if held is not None:
+            return held[0], True
+        import torch
+
+        start = time.perf_counter()
+        model = train()
+        fit_s = time.perf_counter() - start
+        fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
+        os.close(fd)
+        torch.save({"model": model, "fit_s": fit_s}, tmp)
+        os.replace(tmp, self.directory / f"{key}.pt")
+        return model, False
