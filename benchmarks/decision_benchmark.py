@@ -38,7 +38,7 @@ import json
 import sys
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -323,13 +323,17 @@ def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: s
 
 
 def paired(
-    lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: str | None = None
+    lines: Sequence[dict],
+    cells: Sequence[tuple[str, str]],
+    chosen: str | None = None,
+    same_fits: Mapping[str, str] | None = None,
 ) -> list[dict]:
     """Per cell and over all cells, each variant against each reference (`REFERENCES`, then
     the `chosen` variant, so every variant tried is set against the agent's default; a
     reference against the ones before it only) on the states both decided: the difference in
     success rate and its 95 % interval (`statistics.paired_proportion_difference`: the pairs'
-    correlation counts)."""
+    correlation counts). A variant in `same_fits` is also set against the variant whose fits
+    it reuses (`fit_references`): the only comparison free of the fits' own scatter."""
     variants = list(dict.fromkeys(line["variant"] for line in lines))
     references = tuple(dict.fromkeys([*REFERENCES, *([chosen] if chosen else [])]))
     success = {(x["variant"], x["state"]): x["outcome"] == "success" for x in lines}
@@ -339,35 +343,56 @@ def paired(
             name: [x["state"] for x in lines if x["variant"] == name and in_cell(x, cell)]
             for name in variants
         }
-        for reference in references:
-            if not ids.get(reference):
+        pairs = [
+            (name, reference)
+            for reference in references
+            for name in variants
+            # not itself, nor the mirror of a row already there
+            if name not in references[: references.index(reference) + 1]
+        ]
+        pairs += [
+            (name, reference)
+            for name, reference in (same_fits or {}).items()
+            if reference not in references and (name, reference) not in pairs
+        ]
+        for name, reference in pairs:
+            common = sorted(set(ids.get(name, [])) & set(ids.get(reference, [])))
+            if not common:
                 continue
-            earlier = references[: references.index(reference) + 1]
-            for name in variants:
-                if name in earlier:  # itself, or the mirror of a row already there
-                    continue
-                common = sorted(set(ids[name]) & set(ids[reference]))
-                if not common:
-                    continue
-                a = [success[(name, s)] for s in common]
-                b = [success[(reference, s)] for s in common]
-                diff, interval = paired_proportion_difference(a, b)
-                ci = round_interval(interval)
-                rows.append(
-                    {
-                        "scene": cell[0],
-                        "materials": cell[1],
-                        "variant": name,
-                        "reference": reference,
-                        "states": len(common),
-                        "success_rate": round4(sum(a) / len(a)),
-                        "reference_success_rate": round4(sum(b) / len(b)),
-                        "difference": round4(diff),
-                        "difference_ci95": ci,
-                        "significant": excludes_zero(ci),
-                    }
-                )
+            a = [success[(name, s)] for s in common]
+            b = [success[(reference, s)] for s in common]
+            diff, interval = paired_proportion_difference(a, b)
+            ci = round_interval(interval)
+            rows.append(
+                {
+                    "scene": cell[0],
+                    "materials": cell[1],
+                    "variant": name,
+                    "reference": reference,
+                    "states": len(common),
+                    "success_rate": round4(sum(a) / len(a)),
+                    "reference_success_rate": round4(sum(b) / len(b)),
+                    "difference": round4(diff),
+                    "difference_ci95": ci,
+                    "significant": excludes_zero(ci),
+                }
+            )
     return rows
+
+
+def fit_references(run_dir: Path, lines: Sequence[dict]) -> dict[str, str]:
+    """{variant: the variant whose fits it reuses}: of the variants in `run_dir/variants.json`
+    that name the same `fit_cache`, the one that decided first trained the fits (it is every
+    other's reference)."""
+    path = run_dir / "variants.json"
+    specs = json.loads(path.read_text()) if path.exists() else {}
+    order = list(dict.fromkeys(x["variant"] for x in lines))
+    groups: dict[str, list[str]] = {}
+    for name in order:
+        options = specs.get(name, {}).get("options", {}).get("reconstructor_options") or {}
+        if options.get("fit_cache"):
+            groups.setdefault(str(options["fit_cache"]), []).append(name)
+    return {name: names[0] for names in groups.values() for name in names[1:]}
 
 
 def pool_composition(states: Sequence[DecisionState]) -> list[dict]:
@@ -398,7 +423,8 @@ NOTES = (
 )
 PAIRED_NOTES = (
     "Each variant against gt-depth, against rgbd-fused and against the chosen variant (the "
-    "agent's default) on the states both decided: "
+    "agent's default), and a variant that reuses another's NeRF fits (a shared `fit_cache`) "
+    "against that one too, on the states both decided: "
     "`difference` = success_rate - reference_success_rate, with its 95 % interval (MOVER with "
     "the pairs' correlation, `statistics.paired_proportion_difference`); `significant` when "
     "the interval excludes 0."
@@ -444,7 +470,7 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
     )
     write_results(
         f"{RESULTS_NAME}_paired",
-        paired(lines, cells, chosen),
+        paired(lines, cells, chosen, fit_references(run_dir, lines)),
         "Decision-level benchmark: paired differences in success on the same states",
         results,
         PAIRED_NOTES,

@@ -96,3 +96,37 @@ def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):
         return sorted(json.dumps(x, sort_keys=True) for x in kept)
 
     assert decisions(tmp_path / "serial") == decisions(tmp_path / "parallel", "--workers", "2")
+
+
+def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained(tmp_path):
+    from benchmarks.decision_benchmark import fit_references, paired
+
+    def spec(**options):
+        return {"options": {"method": "rgbgrasp", "reconstructor_options": options}}
+
+    (tmp_path / "variants.json").write_text(
+        json.dumps(
+            {
+                "rgbgrasp": spec(),
+                "trained": spec(fit_cache="runs/c"),
+                "reused": spec(fit_cache="runs/c", obstacle_gap_m=0.01),
+                "elsewhere": spec(fit_cache="runs/d"),
+            }
+        )
+    )
+    outcomes = {"rgbgrasp": "fff", "trained": "sfs", "reused": "ssf", "elsewhere": "sss"}
+    lines = [
+        {"variant": v, "state": f"s{i}", "scene": "pile", "materials": "mixed", "outcome": o}
+        for v, seq in outcomes.items()
+        for i, o in enumerate({"s": "success", "f": "failure"}[c] for c in seq)
+    ]
+    refs = fit_references(tmp_path, lines)
+    assert refs == {"reused": "trained"}  # 'elsewhere' is alone with its cache
+    rows = paired(lines, [("pile", "mixed")], "rgbgrasp", refs)
+    same = [r for r in rows if (r["variant"], r["reference"]) == ("reused", "trained")]
+    assert [r["scene"] for r in same] == ["pile", "all"]
+    assert same[0]["difference"] == 0 and same[0]["states"] == 3
+    assert not [r for r in rows if r["reference"] == "trained" and r["variant"] != "reused"]
+    assert paired(lines, [("pile", "mixed")], "rgbgrasp") == [
+        r for r in rows if r["reference"] != "trained"
+    ]
