@@ -3,10 +3,11 @@
 A study that changes only what is made of a reconstruction (the detector, the depth read off the
 field, obstacle points) does not need to train again: `NerfReconstructor(fit_cache=DIR)` stores
 each fit it trains in DIR and loads it, instead of training, when the same fit is asked for
-again. The key is a SHA-256 digest of the views (rgb, poses, intrinsics), the `NerfConfig`, the
-steps, the prior's depth on the first view, and torch's version. It does not include the CPU or
-the thread count: the same inputs give slightly different models on different CPUs, and the
-cache returns whichever was trained first. A model is some 15 MB (its hash tables).
+again. The key is a SHA-256 digest of the views (rgb, poses, intrinsics), the `NerfConfig` and
+the workspace, the steps, the prior's depth on the first view, and torch's version. It does not
+include the CPU or the thread count: the same inputs give slightly different models on
+different CPUs, and the cache returns whichever was trained first. A model is some 15 MB (its
+hash tables).
 """
 
 from __future__ import annotations
