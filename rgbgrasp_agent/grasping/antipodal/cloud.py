@@ -94,7 +94,7 @@ def object_cloud(
     `outlier_min_neighbors` neighbours among themselves and the object points."""
     cfg = config
     table_z = lower[2]
-    near = np.all((points >= lower - cfg.crop_margin) & (points <= upper + cfg.crop_margin), axis=1)
+    near = _within_crop(points, lower, upper, cfg.crop_margin)
     layer = table_layer(points[near, 2] - table_z, cfg.table_margin_min, cfg.table_margin)
     above = points[:, 2] > table_z + layer
     floor_z = table_z + max(cfg.table_clearance, layer)
@@ -119,9 +119,7 @@ def object_cloud(
     table_points, _ = voxel_downsample(points[near & ~above], cfg.voxel_size)
     obstacle_points = np.zeros((0, 3))
     if obstacles is not None and len(obstacles):
-        inside = np.all(
-            (obstacles >= lower - cfg.crop_margin) & (obstacles <= upper + cfg.crop_margin), axis=1
-        )
+        inside = _within_crop(obstacles, lower, upper, cfg.crop_margin)
         above_table = obstacles[:, 2] > table_z + layer
         kept, _ = voxel_downsample(obstacles[inside & above_table], cfg.voxel_size)
         if len(kept):
@@ -131,3 +129,8 @@ def object_cloud(
     return ObjectCloud(
         obj, tree, lazy_normals, contact_pool, table_points, floor_z, obstacle_points
     )
+
+
+def _within_crop(points: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: float):
+    """Mask of (N, 3) `points` inside the box `lower`..`upper` grown by `margin` (m)."""
+    return np.all((points >= lower - margin) & (points <= upper + margin), axis=1)

@@ -123,7 +123,7 @@ def evaluate_batch(
     rays = Rays.on_maps(contact, di, closing, context.maps)
     ray_front, ray_unseen = read_profiles(rays, context.maps, grid, context.judge_unseen)
     c, ray = at_depths(rays, context.depths, context.cloud.floor_z, hand)
-    front = ray_front[ray] - c.c_depth[:, None].astype(np.float32)  # (N, B), TCP-relative
+    front = tcp_relative(ray_front, ray, c)
     occupied = front < hand.tip_z
     runs = find_runs(occupied, grid, hand, cfg)
     ok = runs.fits.copy()
@@ -132,7 +132,7 @@ def evaluate_batch(
     blocked = occupied
     if context.obstacle_maps is not context.maps:
         ray_obstacle, _ = read_profiles(rays, context.obstacle_maps, grid, False)
-        blocked = ray_obstacle[ray] - c.c_depth[:, None].astype(np.float32) < hand.tip_z
+        blocked = tcp_relative(ray_obstacle, ray, c) < hand.tip_z
     ok &= fingers_free(c, runs, blocked | ray_unseen[ray], grid, hand)
     tally(counts, "fingers free", ok)
     c = measure_run(c, runs, front, occupied, grid, hand)
@@ -152,6 +152,12 @@ def evaluate_batch(
     c, antipodal = c.take(ok), antipodal[ok]
     tally(counts, "antipodal", c)
     return score(c, antipodal, hand, cfg)
+
+
+def tcp_relative(ray_front: np.ndarray, ray: np.ndarray, c: Candidates) -> np.ndarray:
+    """(N, B) first material per profile cell of each candidate, metres along its approach
+    from its TCP, from its ray's (R, B) absolute profile (`ray` (N,) indexes the rays)."""
+    return ray_front[ray] - c.c_depth[:, None].astype(np.float32)
 
 
 def find_runs(

@@ -310,8 +310,10 @@ def _scene(
     workspace: Workspace,
     hand=PANDA_HAND,
     normals: np.ndarray | None = None,
+    obstacles: np.ndarray | None = None,
 ) -> SceneEstimate:
-    """A scene estimate whose cloud is `points` (no views: the detector reads only the cloud)."""
+    """A scene estimate whose cloud is `points` and whose obstacle cloud is `obstacles` (no
+    views: the detector reads only the clouds)."""
     return SceneEstimate(
         cam2world_cv=np.eye(4)[None],
         intrinsic_cv=np.eye(3),
@@ -320,6 +322,7 @@ def _scene(
         cloud=lambda: PointCloud(points, normals),
         workspace=workspace,
         hand=hand,
+        obstacles=None if obstacles is None else lambda: PointCloud(obstacles),
     )
 
 
@@ -397,16 +400,7 @@ def test_detect_reads_the_scenes_obstacle_cloud(detector, workspace):
     ]
     scene = _scene(box_only, workspace)
     assert scene.obstacle_cloud is None
-    scene = SceneEstimate(
-        cam2world_cv=np.eye(4)[None],
-        intrinsic_cv=np.eye(3),
-        image_size=(1, 1),
-        depth_maps=lambda stride: {},
-        cloud=lambda: PointCloud(box_only),
-        workspace=workspace,
-        hand=PANDA_HAND,
-        obstacles=lambda: PointCloud(walls),
-    )
+    scene = _scene(box_only, workspace, obstacles=walls)
     assert detector.detect(scene, seed=3) == detector.detect_points(
         box_only, workspace, seed=3, obstacles=walls
     )
