@@ -62,6 +62,16 @@ class AntipodalDetectorConfig:
     finger_clearance: float = 0.0075
     """Free gap left between the object and each open finger; part of the width. Generous, as
     the cloud's surface may lie inside the true one (noise, a simulator's convex hulls)."""
+    finger_margin: float = 0.0
+    """The fingers' sweep is checked on maps in which every cell holds the first material
+    within this distance across the approach (`FrontDepthMaps.grown`): each finger grown by it
+    on every side, against surfaces that lie a few millimetres off the true ones. 0 checks the
+    finger itself."""
+    tip_margin: float = 0.0
+    """The fingertips must stop this far in front of the first material in the columns they
+    sweep (the finger grown by it at its tip, along the approach): against material the cloud
+    shows deeper than it is, such as the floor inside a bowl that a rim grasp's inner finger
+    reaches down to."""
     min_finger_clearance: float = 0.004
     """The clearance shrinks to this for objects nearly as wide as the hand's opening."""
     gap_tolerance: float = 0.005

@@ -9,8 +9,10 @@ through on the way in hold material in front of the fingertips, when the fingert
 than `min_depth` past the run's first material, when a corner of the hand goes below the table,
 when the casing's footprint holds material in front of its face, or when the contacts fall
 outside the friction cone (`contacts.py`). Obstacle points (material the reconstruction is
-unsure of) count in the fingers' and the casing's checks only, never in the run. Survivors are
-scored. Frames: world, metres; map reads are in cells of the maps' planes.
+unsure of) count in the fingers' and the casing's checks only, never in the run; the fingers'
+check can read the maps grown by a margin (`finger_margin`) and keep the tips short of
+material (`tip_margin`). Survivors are scored. Frames: world, metres; map reads are in cells
+of the maps' planes.
 """
 
 from __future__ import annotations
@@ -46,6 +48,9 @@ class DetectionContext:
     obstacle_maps: FrontDepthMaps
     """The maps of the object points and the obstacle points together, which the fingers'
     sweep and the casing must clear; `maps` itself where there are no obstacle points."""
+    finger_maps: FrontDepthMaps
+    """What the fingers' sweep must clear: `obstacle_maps` grown by the config's
+    `finger_margin` (`obstacle_maps` itself at 0)."""
     grid: ProfileGrid
     depths: np.ndarray
     """(K,) fixed TCP offsets behind a contact, metres."""
@@ -84,7 +89,8 @@ class DetectionContext:
         # cloud cropped above the table) no column can be judged unseen.
         judge_unseen = cfg.unseen_blocks_fingers and len(cloud.table_points) >= cfg.min_table_points
         grid = ProfileGrid.for_hand(hand, cfg)
-        return cls(cfg, hand, cloud, maps, obstacle_maps, grid, depths, judge_unseen)
+        finger_maps = obstacle_maps.grown(cfg.finger_margin)
+        return cls(cfg, hand, cloud, maps, obstacle_maps, finger_maps, grid, depths, judge_unseen)
 
 
 @dataclass(frozen=True)
@@ -130,9 +136,9 @@ def evaluate_batch(
     tally(counts, "width fits", ok)
     c = open_fingers(c, runs, hand, cfg)
     blocked = occupied
-    if context.obstacle_maps is not context.maps:
-        ray_obstacle, _ = read_profiles(rays, context.obstacle_maps, grid, False)
-        blocked = tcp_relative(ray_obstacle, ray, c) < hand.tip_z
+    if context.finger_maps is not context.maps or cfg.tip_margin > 0.0:
+        ray_blocking, _ = read_profiles(rays, context.finger_maps, grid, False)
+        blocked = tcp_relative(ray_blocking, ray, c) < hand.tip_z + cfg.tip_margin
     ok &= fingers_free(c, runs, blocked | ray_unseen[ray], grid, hand)
     tally(counts, "fingers free", ok)
     c = measure_run(c, runs, front, occupied, grid, hand)

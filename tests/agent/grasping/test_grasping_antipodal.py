@@ -406,3 +406,63 @@ def test_detect_reads_the_scenes_obstacle_cloud(detector, workspace):
     )
     with pytest.raises(ValueError):
         detector.detect_points(box_only, workspace, obstacles=np.full((4, 3), np.nan))
+
+
+def test_a_finger_margin_keeps_the_fingers_that_far_from_material(workspace):
+    """With 3.5 cm gaps a finger (1.8 cm), its clearance (0.75 cm) and the maps' cells fit
+    beside the box (the control test above); grown by a 5 mm margin on every side they do not,
+    and the narrow-side grasp is gone, while the box alone keeps it (the margin stays inside
+    the clearance)."""
+    cloud = _walled_box(0.035, seed=8)
+    plain = make_detector("antipodal").detect_points(cloud, workspace)
+    assert any(abs(g.closing @ NARROW) > 0.99 for g in _narrow_grasps_on_box(plain))
+    grown = make_detector("antipodal", finger_margin=0.005)
+    walled = grown.detect_points(cloud, workspace)
+    assert not any(abs(g.closing @ NARROW) > 0.99 for g in _narrow_grasps_on_box(walled))
+    box = sample_scene(
+        [Primitive("box", (0.04, 0.10, 0.05), tuple(CENTRE), YAW)], 20000, np.random.default_rng(8)
+    )
+    alone = grown.detect_points(box, workspace)
+    assert any(abs(g.closing @ NARROW) > 0.99 for g in _narrow_grasps_on_box(alone))
+
+
+def test_a_tip_margin_keeps_the_fingertips_that_far_above_material(workspace):
+    """2 cm tall walls in 1 cm gaps beside the box: the narrow-side grasps reach down to just
+    above the walls; with a tip margin their fingertips stop that much higher, and some
+    narrow-side grasp is still there."""
+    cloud = _walled_box(0.01, seed=8, wall_height=0.02)
+    margin = 0.008
+
+    def lowest_tip(detector):
+        narrow = [
+            g
+            for g in _narrow_grasps_on_box(detector.detect_points(cloud, workspace))
+            if abs(g.closing @ NARROW) > 0.99
+        ]
+        assert narrow
+        return min(g.position[2] + PANDA_HAND.tip_z * g.approach[2] for g in narrow)
+
+    assert lowest_tip(make_detector("antipodal")) < 0.02 + margin
+    assert lowest_tip(make_detector("antipodal", tip_margin=margin)) >= 0.02 + margin - 0.001
+
+
+def test_grown_maps_hold_the_nearest_material_within_the_margin():
+    """One point: the grown map holds its depth in the cells within the margin of its cell
+    (a disc), +inf elsewhere and on the border; under one cell the maps are returned as they
+    are."""
+    from rgbgrasp_agent.grasping.antipodal.front_depth import FrontDepthMaps
+
+    down = np.array([[0.0, 0.0, -1.0]])
+    point = np.array([[0.0011, 0.0012, 0.05]])
+    seen_box = (np.full(3, -0.1), np.full(3, 0.1))
+    maps = FrontDepthMaps.build(point, down, np.zeros(3), 0.03, 0.0025, 3, point, 0.01, seen_box)
+    assert maps.grown(0.002) is maps
+    grown = maps.grown(0.005)
+    filled = np.isfinite(grown.depth[0])
+    assert filled.sum() == 13  # the cells within 2 cells of the point's, centre to centre
+    (i,), (j,) = np.nonzero(np.isfinite(maps.depth[0]))
+    ii, jj = np.nonzero(filled)
+    assert np.all(np.hypot(ii - i, jj - j) <= 2.0)
+    assert np.all(grown.depth[0][filled] == maps.depth[0][i, j])
+    assert np.isinf(grown.depth[0][[0, -1]]).all() and np.isinf(grown.depth[0][:, [0, -1]]).all()
+    assert np.array_equal(grown.pooled[0], grown.depth[0].reshape(8, 3, 8, 3).min(axis=(1, 3)))
