@@ -47,7 +47,12 @@ from tqdm import tqdm
 from benchmarks.policy_args import add_policy_arguments, build_policies, check_policies_build
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import PolicySpec, ProtocolConfig, RoundRunner, read_jsonl
-from rgbgrasp_env.protocol.config import METHOD_POLICY_FACTORY, config_to_json, field_docs
+from rgbgrasp_env.protocol.config import (
+    METHOD_POLICY_FACTORY,
+    config_from_json,
+    config_to_json,
+    field_docs,
+)
 from rgbgrasp_env.protocol.decision_states import (
     DecisionState,
     build_pool,
@@ -105,6 +110,18 @@ def environment_json(config: ProtocolConfig) -> dict[str, Any]:
     """What of a config decides a state's decisions (not the policies, cells or rounds)."""
     skip = {"policies", "scenes", "materials", "trajectories", "trajectory_files", "rounds", "seed"}
     return {k: v for k, v in config_to_json(config).items() if k not in skip}
+
+
+def load_run_config(run_dir: Path) -> ProtocolConfig:
+    """The environment settings a decision-benchmark run directory decided in (its
+    `config.json`, as `open_run_dir` wrote it), to rebuild its environments: no policies."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a decision-benchmark run: it has no config.json")
+    stored = json.loads(path.read_text())
+    if "environment" not in stored:
+        raise ValueError(f"{path} is not a decision-benchmark config (no 'environment')")
+    return config_from_json(stored["environment"])
 
 
 def open_run_dir(

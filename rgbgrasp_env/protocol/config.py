@@ -30,6 +30,8 @@ POLICY_LABELS = ("policy", "detector", "reconstructor")
 """The labels every round line carries (None where a spec does not set one)."""
 LEGACY_FINGERS = "gymnasium-robotics"
 """The fingers of runs whose config.json names none: the only ones the environment had then."""
+LEGACY_KEYS = ("methods", "nerf_steps", "nerf_warm_start_steps")
+"""Fields of an old config.json that `config_from_json` translates."""
 
 
 @dataclass(frozen=True)
@@ -237,6 +239,11 @@ def config_from_json(data: Mapping[str, Any]) -> ProtocolConfig:
     `methods`, `nerf_steps`, `nerf_warm_start_steps`: each method becomes its `method_spec`; no
     `fingers`: `LEGACY_FINGERS`, the fingers it was logged with)."""
     fields = {f.name for f in dataclasses.fields(ProtocolConfig)}
+    unknown = sorted(set(data) - fields - set(LEGACY_KEYS))
+    if unknown:
+        # Dropping them would give defaults where the file meant something else (a decision
+        # benchmark's config.json nests its settings under "environment").
+        raise ValueError(f"not a clutter-removal protocol config: unknown fields {unknown}")
     given = {k: v for k, v in data.items() if k in fields}
     given.setdefault("fingers", LEGACY_FINGERS)
     if "methods" in data and "policies" not in data:
@@ -265,7 +272,10 @@ def load_config(run_dir: str | Path) -> ProtocolConfig:
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a run directory: it has no config.json")
-    return config_from_json(json.loads(path.read_text()))
+    try:
+        return config_from_json(json.loads(path.read_text()))
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
 
 
 def same_config(stored: Mapping[str, Any], config: ProtocolConfig) -> bool:

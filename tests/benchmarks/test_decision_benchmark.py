@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.decision_benchmark import main
+from benchmarks.decision_benchmark import load_run_config, main
 from rgbgrasp_env.protocol import read_jsonl, run_benchmark
+from rgbgrasp_env.protocol.config import load_config
 from rgbgrasp_env.protocol.decision_states import read_states
 from rgbgrasp_env.protocol.diagnosis import KINDS
 from tests.tiny import tiny_config
@@ -84,6 +85,19 @@ def test_a_run_dir_of_other_settings_is_refused(states_file, tmp_path):
     main([*common, "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])
     with pytest.raises(SystemExit, match="other settings"):
         main([*common, "--methods", "gt-depth", "--resume", *OBSERVATION[:-2], "--robot", "panda"])
+
+
+def test_a_run_dirs_environment_loads_as_it_was_decided_in(states_file, tmp_path):
+    """`load_run_config` rebuilds the run's environment settings (its fingers too); the
+    clutter-removal loader refuses the file instead of reading defaults from it."""
+    out = tmp_path / "run"
+    main(["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
+         + ["--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])  # fmt: skip
+    config = load_run_config(out)
+    assert (config.num_views, config.image_size, config.robot) == (3, (48, 64), "flying")
+    assert config.fingers == LOGGED.fingers
+    with pytest.raises(ValueError, match="unknown fields .*environment"):
+        load_config(out)
 
 
 def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):

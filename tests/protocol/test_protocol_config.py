@@ -129,3 +129,11 @@ def test_bad_specs_fail_when_made():
         ProtocolConfig(trajectories=("spiral",))
     spec = user_policy_spec("mypolicies:make", name="mine")
     assert spec.name == "mine" and spec.labels == {"policy": "mypolicies:make"}
+
+
+def test_a_config_with_unknown_fields_is_refused():
+    """A field the protocol does not know is an error, never a default read in its place."""
+    with pytest.raises(ValueError, match=r"unknown fields \['environment'\]"):
+        config_from_json({"environment": {"fingers": "franka"}})
+    with pytest.raises(ValueError, match="unknown fields"):
+        config_from_json({**config_to_json(ProtocolConfig()), "num_object": 3})
