@@ -81,7 +81,7 @@ class SceneEstimate:
         self._obstacles_factory = obstacles
         self._obstacles: PointCloud | None = None
         self.cloud_seconds = 0.0
-        """Seconds spent building the cloud (0 while nobody asked for it)."""
+        """Seconds spent building the cloud and the obstacle cloud (0 while nobody asked)."""
 
     @property
     def cloud_built(self) -> bool:
@@ -95,7 +95,7 @@ class SceneEstimate:
         if self._cloud is None:
             start = time.perf_counter()
             self._cloud = self._cloud_factory()
-            self.cloud_seconds = time.perf_counter() - start
+            self.cloud_seconds += time.perf_counter() - start
         return self._cloud
 
     @property
@@ -103,7 +103,9 @@ class SceneEstimate:
         """Points the hand should keep clear of but never grasp (world frame, metres), or None
         where the reconstruction gives none; built on first access."""
         if self._obstacles is None and self._obstacles_factory is not None:
+            start = time.perf_counter()
             self._obstacles = self._obstacles_factory()
+            self.cloud_seconds += time.perf_counter() - start
         return self._obstacles
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:

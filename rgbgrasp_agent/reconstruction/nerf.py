@@ -80,7 +80,11 @@ class NerfReconstruction:
     pane's front surface, an object's edge in front of the table behind it."""
     reused: bool = False
     """Whether the fit was loaded from a `FitCache` instead of trained (its time then is not
-    a reconstruction time)."""
+    a reconstruction time); with `other_fits`, whether all of them were."""
+    other_fits: tuple[NerfReconstruction, ...] = ()
+    """Fits of the same views with other trainer seeds (`NerfReconstructor(consensus_seeds=
+    ...)`): their clouds are obstacle points of this one, so the hand clears every surface any
+    fit shows and grasps only what this one shows."""
     _renders: dict[int, list[dict[str, np.ndarray]]] = field(
         default_factory=dict, init=False, repr=False
     )
@@ -121,8 +125,14 @@ class NerfReconstruction:
 
     def obstacle_points(self, workspace: WorkspaceLike) -> np.ndarray:
         """(K, 3) world points, metres, of material that may lie in front of the cloud's
-        surfaces (see `obstacle_gap_m`), cleaned like the cloud; empty when `obstacle_gap_m` is
-        None. A detector keeps the hand clear of them and grasps none of them."""
+        surfaces (see `obstacle_gap_m`), cleaned like the cloud, and the clouds of the
+        `other_fits`; empty when there are neither. A detector keeps the hand clear of them and
+        grasps none of them."""
+        others = [fit.point_cloud(workspace) for fit in self.other_fits]
+        return np.concatenate([self._front_points(workspace), *others])
+
+    def _front_points(self, workspace: WorkspaceLike) -> np.ndarray:
+        """The obstacle points of this fit's own rays (`obstacle_gap_m`), cleaned."""
         from rgbgrasp_agent.nerf.model import FIRST_OPAQUE_LEVEL
 
         if self.obstacle_gap_m is None:
@@ -228,6 +238,10 @@ class NerfReconstructor:
         obstacle_gap_m: None (the default) gives no obstacle points; a gap in metres makes
             `NerfReconstruction.obstacle_points` mark material where rays became opaque more
             than that in front of the cloud's depth, for the detector's clearance checks only.
+        consensus_seeds: trainer seeds of further fits of each observation (none by
+            default); their clouds become the reconstruction's obstacle points
+            (`NerfReconstruction.other_fits`): a grasp then has to clear every fit's surfaces,
+            against how much one fit's grasp depends on that fit. Each seed costs one more fit.
         fit_cache: a directory of fitted models (`fit_cache.FitCache`): a fit it holds for
             the same views, config, steps and prior is loaded instead of trained, and each fit
             trained is stored there. For studies that change only what is made of a fit; not
@@ -249,6 +263,7 @@ class NerfReconstructor:
         warm_start_steps: int | None = None,
         depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median",
         obstacle_gap_m: float | None = None,
+        consensus_seeds: tuple[int, ...] | list[int] = (),
         fit_cache: str | Path | None = None,
         **config_overrides: Any,
     ) -> None:
@@ -283,6 +298,16 @@ class NerfReconstructor:
                 "fit_cache stores fits from scratch; it cannot be combined with warm_start_steps"
             )
         self.fit_cache = None if fit_cache is None else FitCache(fit_cache)
+        self.consensus_seeds = tuple(int(seed) for seed in consensus_seeds)
+        if self.nerf_config.trainer.seed in self.consensus_seeds or len(
+            set(self.consensus_seeds)
+        ) < len(self.consensus_seeds):
+            raise ValueError(
+                f"consensus_seeds {list(consensus_seeds)} must differ from each other and from "
+                f"the trainer's seed {self.nerf_config.trainer.seed}"
+            )
+        if self.consensus_seeds and warm_start_steps is not None:
+            raise ValueError("consensus_seeds fits from scratch; not with warm_start_steps")
         self._previous: Any = None
 
     def reset(self) -> None:
@@ -306,33 +331,46 @@ class NerfReconstructor:
         warm = self.warm_start_steps is not None and self._previous is not None
         rgb = np.asarray(obs["rgb"])
 
-        def train() -> Any:
-            return fit(
-                Views(rgb, poses, k),
-                self.prior,
-                self.nerf_config,
-                workspace=self.bounds,
-                steps=self.warm_start_steps if warm else self.steps,
-                init=self._previous if warm else None,
+        def fitted(config: Any) -> tuple[Any, bool]:
+            """A model of `config` on these views, and whether the fit cache held it."""
+
+            def train() -> Any:
+                return fit(
+                    Views(rgb, poses, k),
+                    self.prior,
+                    config,
+                    workspace=self.bounds,
+                    steps=self.warm_start_steps if warm else self.steps,
+                    init=self._previous if warm else None,
+                )
+
+            if self.fit_cache is None:
+                return train(), False
+            key = fit_key(rgb, poses, k, (config, self.bounds), self.steps, self.prior)
+            return self.fit_cache.fit(key, train)
+
+        def reconstruction(model: Any, reused: bool, **extra: Any) -> NerfReconstruction:
+            return NerfReconstruction(
+                model,
+                poses.copy(),
+                k.copy(),
+                h,
+                w,
+                self.cloud_stride,
+                config=self.config_cloud,
+                depth_estimate=self.depth_estimate,
+                reused=reused,
+                **extra,
             )
 
-        reused = False
-        if self.fit_cache is None:
-            model = train()
-        else:
-            key = fit_key(rgb, poses, k, (self.nerf_config, self.bounds), self.steps, self.prior)
-            model, reused = self.fit_cache.fit(key, train)
+        model, reused = fitted(self.nerf_config)
         if self.warm_start_steps is not None:
             self._previous = model
-        return NerfReconstruction(
-            model,
-            poses.copy(),
-            k.copy(),
-            h,
-            w,
-            self.cloud_stride,
-            config=self.config_cloud,
-            depth_estimate=self.depth_estimate,
-            obstacle_gap_m=self.obstacle_gap_m,
-            reused=reused,
+        others = []
+        for seed in self.consensus_seeds:
+            other, other_reused = fitted(replace_nested(self.nerf_config, {"trainer.seed": seed}))
+            others.append(reconstruction(other, other_reused))
+            reused = reused and other_reused
+        return reconstruction(
+            model, reused, obstacle_gap_m=self.obstacle_gap_m, other_fits=tuple(others)
         )

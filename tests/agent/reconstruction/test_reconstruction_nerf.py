@@ -168,3 +168,31 @@ def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, t
     assert "reconstruction_reused" not in fresh.decide(obs).timing
     with pytest.raises(ValueError, match="warm_start_steps"):
         NerfReconstructor(_tiny_config(), WORKSPACE, fit_cache=tmp_path, warm_start_steps=5)
+
+
+def test_consensus_seeds_make_the_other_fits_clouds_obstacle_points(obs, tmp_path):
+    """Each consensus seed is one more fit of the same views, trained with that seed (cached
+    like the first); the obstacle points are their clouds, and the cloud stays the first's."""
+    alone = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3).reconstruct(obs)
+    assert len(alone.obstacle_points(WORKSPACE)) == 0
+    rec = NerfReconstructor(
+        _tiny_config(), WORKSPACE, steps=3, consensus_seeds=[1], fit_cache=tmp_path
+    )
+    both = rec.reconstruct(obs)
+    assert not both.reused and len(list(tmp_path.glob("*.pt"))) == 2
+    np.testing.assert_array_equal(both.point_cloud(WORKSPACE), alone.point_cloud(WORKSPACE))
+    seed_1 = NerfReconstructor(
+        dataclasses.replace(
+            _tiny_config(), trainer=dataclasses.replace(_tiny_config().trainer, seed=1)
+        ),
+        WORKSPACE,
+        steps=3,
+    ).reconstruct(obs)
+    other = seed_1.point_cloud(WORKSPACE)
+    assert len(other) > 0
+    assert not np.array_equal(other, alone.point_cloud(WORKSPACE))
+    np.testing.assert_array_equal(both.obstacle_points(WORKSPACE), other)
+    assert rec.reconstruct(obs).reused  # both fits from the cache now
+    for bad in ([0], [1, 1]):
+        with pytest.raises(ValueError, match="consensus_seeds"):
+            NerfReconstructor(_tiny_config(), WORKSPACE, consensus_seeds=bad)
