@@ -26,7 +26,10 @@ clutter benchmark's (`benchmarks.policy_args`: `--methods`, `--policy`, `--detec
 variant `<method>+<part>`). At the end, and with `--report-only`, the tables of every variant in
 the run directory go to `<--results>/decision_benchmark.{json,md}` (one row per variant and
 cell, and over all cells) and `decision_benchmark_paired.{json,md}` (each variant against
-gt-depth and against rgbd-fused on the states both decided).
+gt-depth and against rgbd-fused on the states both decided), and
+`decision_benchmark_fits.{json,md}`: the variants that are draws of one configuration (another
+trainer seed, another machine's fits) pooled over their fits (`benchmarks.decision_draws`),
+since one fit's luck moves a NeRF agent's success as much as any lever does.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from benchmarks import decision_draws
 from benchmarks.policy_args import add_policy_arguments, build_policies, check_policies_build
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import PolicySpec, ProtocolConfig, RoundRunner, read_jsonl
@@ -397,19 +401,25 @@ def paired(
     return rows
 
 
-def fit_references(run_dir: Path, lines: Sequence[dict]) -> dict[str, str]:
-    """{variant: the variant whose fits it reuses}: of the variants in `run_dir/variants.json`
-    that name the same `fit_cache`, the one that decided first trained the fits (it is every
-    other's reference)."""
+def read_variant_specs(run_dir: Path) -> dict[str, dict]:
+    """`run_dir/variants.json`: {variant: its policy spec}; {} where there is none."""
     path = run_dir / "variants.json"
-    specs = json.loads(path.read_text()) if path.exists() else {}
-    order = list(dict.fromkeys(x["variant"] for x in lines))
-    groups: dict[str, list[str]] = {}
-    for name in order:
-        options = specs.get(name, {}).get("options", {}).get("reconstructor_options") or {}
-        if options.get("fit_cache"):
-            groups.setdefault(str(options["fit_cache"]), []).append(name)
-    return {name: names[0] for names in groups.values() for name in names[1:]}
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def fit_references(specs: Mapping[str, Mapping], lines: Sequence[dict]) -> dict[str, str]:
+    """{variant: the variant whose fits it reuses}: of the variants that load the same fits
+    (`decision_draws.shares_fits`: one fit cache, the same options that shape a fit), the one
+    that decided first trained them."""
+    order = [v for v in dict.fromkeys(x["variant"] for x in lines) if v in specs]
+    references = {}
+    for i, name in enumerate(order):
+        trainer = next(
+            (e for e in order[:i] if decision_draws.shares_fits(specs[e], specs[name])), None
+        )
+        if trainer is not None:
+            references[name] = references.get(trainer, trainer)
+    return references
 
 
 def pool_composition(states: Sequence[DecisionState]) -> list[dict]:
@@ -475,6 +485,7 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
         for r in pool_composition(states)
     )
     notes = f"{NOTES}\n\nThe pool: {composition}"
+    specs = read_variant_specs(run_dir)
     command = reproducing_command(run_dir, lines)
     path = write_results(
         RESULTS_NAME,
@@ -487,10 +498,19 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
     )
     write_results(
         f"{RESULTS_NAME}_paired",
-        paired(lines, cells, chosen, fit_references(run_dir, lines)),
+        paired(lines, cells, chosen, fit_references(specs, lines)),
         "Decision-level benchmark: paired differences in success on the same states",
         results,
         PAIRED_NOTES,
+        machine=machines,
+        command=command,
+    )
+    write_results(
+        f"{RESULTS_NAME}_fits",
+        decision_draws.pooled_rows(lines, specs, cells, REFERENCES, chosen),
+        "Decision-level benchmark: configurations pooled over their NeRF fits",
+        results,
+        decision_draws.NOTES,
         machine=machines,
         command=command,
     )

@@ -169,6 +169,19 @@ class NerfReconstruction:
         }
 
 
+READOUT_OPTIONS = (
+    "cloud_stride",
+    "config_cloud",
+    "depth_estimate",
+    "obstacle_gap_m",
+    "consensus_seeds",
+    "fit_cache",
+)
+"""`NerfReconstructor` arguments that change what is made of a fit (its cloud, its depth, its
+obstacle points) or where it is kept, not the fit: reconstructors that differ only in them
+load each other's fits from a shared `fit_cache`. Every other argument shapes the fit."""
+
+
 MIN_VIEW_CONTRAST = 8.0
 """A view whose luminance spans fewer grey levels than this (0-255, between its 1st and 99th
 percentile) is featureless: a black frame, a lens cap, a blank wall."""

@@ -112,29 +112,46 @@ def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):
     assert decisions(tmp_path / "serial") == decisions(tmp_path / "parallel", "--workers", "2")
 
 
-def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained(tmp_path):
+def _spec(**options):
+    return {"options": {"method": "rgbgrasp", "reconstructor_options": options}}
+
+
+def _lines(
+    outcomes: dict[str, str], rmse: dict[str, float], machines: dict[str, str] | None = None
+) -> list[dict]:
+    """Decision lines of variants on states s0, s1, ...: "s" a success, "f" a failure; each
+    variant's fits give the depth RMSE `rmse[variant]` + 0.001 * the state's index, on the
+    machine `machines[variant]` ("A" by default)."""
+    return [
+        {
+            "variant": v,
+            "state": f"s{i}",
+            "scene": "pile",
+            "materials": "mixed",
+            "outcome": {"s": "success", "f": "failure"}[c],
+            "depth_rmse_m": rmse[v] + 0.001 * i,
+            "machine": (machines or {}).get(v, "A"),
+        }
+        for v, seq in outcomes.items()
+        for i, c in enumerate(seq)
+    ]
+
+
+def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained():
     from benchmarks.decision_benchmark import fit_references, paired
 
-    def spec(**options):
-        return {"options": {"method": "rgbgrasp", "reconstructor_options": options}}
-
-    (tmp_path / "variants.json").write_text(
-        json.dumps(
-            {
-                "rgbgrasp": spec(),
-                "trained": spec(fit_cache="runs/c"),
-                "reused": spec(fit_cache="runs/c", obstacle_gap_m=0.01),
-                "elsewhere": spec(fit_cache="runs/d"),
-            }
-        )
-    )
-    outcomes = {"rgbgrasp": "fff", "trained": "sfs", "reused": "ssf", "elsewhere": "sss"}
-    lines = [
-        {"variant": v, "state": f"s{i}", "scene": "pile", "materials": "mixed", "outcome": o}
-        for v, seq in outcomes.items()
-        for i, o in enumerate({"s": "success", "f": "failure"}[c] for c in seq)
-    ]
-    refs = fit_references(tmp_path, lines)
+    specs = {
+        "rgbgrasp": _spec(),
+        "trained": _spec(fit_cache="runs/c"),
+        "reused": _spec(fit_cache="runs/c", obstacle_gap_m=0.01),
+        "other-seed": _spec(fit_cache="runs/c", **{"trainer.seed": 1}),  # its own fits there
+        "elsewhere": _spec(fit_cache="runs/d"),
+    }
+    outcomes = {"rgbgrasp": "fff", "trained": "sfs", "reused": "ssf", "other-seed": "fff"}
+    outcomes["elsewhere"] = "sss"
+    rmse = {"rgbgrasp": 0.01, "trained": 0.006, "reused": 0.006, "other-seed": 0.007}
+    lines = _lines(outcomes, {**rmse, "elsewhere": 0.006})
+    refs = fit_references(specs, lines)
     assert refs == {"reused": "trained"}  # 'elsewhere' is alone with its cache
     rows = paired(lines, [("pile", "mixed")], "rgbgrasp", refs)
     same = [r for r in rows if (r["variant"], r["reference"]) == ("reused", "trained")]
@@ -144,3 +161,83 @@ def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained(tmp_p
     assert paired(lines, [("pile", "mixed")], "rgbgrasp") == [
         r for r in rows if r["reference"] != "trained"
     ]
+
+
+def test_draws_of_one_configuration_are_pooled_over_their_fits():
+    from benchmarks.decision_draws import draw_groups, pooled_rows
+
+    specs = {
+        "gt-depth": {"options": {"method": "gt-depth"}},
+        "rgbgrasp": _spec(),
+        "again": _spec(),  # trained again on the same machine: the same fits, no new draw
+        "rerun": _spec(fit_cache="runs/c"),  # another machine's fits
+        "seed-1": _spec(fit_cache="runs/c", **{"trainer.seed": 1}),
+        "rerun-detector": {**_spec(fit_cache="runs/c"), "factory": "x"},  # alone in its kind
+        "fast": _spec(**{"trainer.rays_per_batch": 1024}),
+        "fast-seed-1": _spec(**{"trainer.rays_per_batch": 1024, "trainer.seed": 1}),
+        # read off the default's fits: its first two draws
+        "front": _spec(depth_estimate="first-opaque"),
+        "front-rerun": _spec(fit_cache="runs/c", depth_estimate="first-opaque"),
+    }
+    outcomes = {
+        "gt-depth": "ssss",
+        "rgbgrasp": "sssf",
+        "again": "ffff",
+        "rerun": "ssff",
+        "seed-1": "sfsf",
+        "rerun-detector": "ffff",
+        "fast": "sfff",
+        "fast-seed-1": "fff",  # not done yet: pooled on the states both fast draws decided
+        "front": "ssss",
+        "front-rerun": "sfff",
+    }
+    rmse = {v: 0.001 * i for i, v in enumerate(outcomes)}
+    machines = {"rerun": "B", "seed-1": "B", "front-rerun": "B"}
+    lines = _lines(outcomes, rmse, machines)
+    assert draw_groups(specs, lines) == {
+        "rgbgrasp": ["rgbgrasp", "rerun", "seed-1"],
+        "fast": ["fast", "fast-seed-1"],
+        "front": ["front", "front-rerun"],
+    }
+    rows = pooled_rows(lines, specs, [("pile", "mixed")], ("gt-depth",), "rgbgrasp")
+    by = {(r["configuration"], r["reference"], r["scene"]): r for r in rows}
+    assert set(by) == {
+        (c, ref, scene)
+        for c in ("rgbgrasp", "fast", "front")
+        for ref in ("gt-depth", "rgbgrasp")
+        if c != ref
+        for scene in ("pile", "all")
+    }
+    default = by[("rgbgrasp", "gt-depth", "pile")]
+    assert (default["fits"], default["states"]) == (3, 4)
+    assert default["success_rate"] == pytest.approx(7 / 12, abs=1e-4)
+    assert default["success_rate_per_fit"] == [0.75, 0.5, 0.5]
+    assert default["difference"] == pytest.approx(7 / 12 - 1, abs=1e-4)
+    lo, hi = default["difference_ci95"]
+    assert -1 <= lo < default["difference"] < hi <= 1
+    fast = by[("fast", "rgbgrasp", "pile")]  # other fits: against all three draws
+    assert (fast["states"], fast["paired_states"], fast["same_fits"]) == (3, 3, False)
+    assert fast["reference_draws"] == "rgbgrasp, rerun, seed-1"
+    assert fast["success_rate"] == pytest.approx(1 / 6, abs=1e-4)
+    assert fast["difference"] == pytest.approx(1 / 6 - 7 / 9, abs=1e-4)
+    front = by[("front", "rgbgrasp", "pile")]  # the same fits: against those two draws only
+    assert (front["same_fits"], front["reference_draws"]) == (True, "rgbgrasp, rerun")
+    assert front["difference"] == pytest.approx(5 / 8 - 5 / 8, abs=1e-4)
+
+
+def test_same_fits_by_cache_by_machine_or_by_depth():
+    from benchmarks.decision_draws import same_fits
+
+    def lines(rmse: float, machine: str = "A", reused: bool = False) -> list[dict]:
+        timing = {"reconstruction_reused": 1.0} if reused else {}
+        return [{"state": "s0", "depth_rmse_m": rmse, "machine": machine, "timing": timing}]
+
+    default, front = _spec(), _spec(depth_estimate="first-opaque")
+    cached, cached_front = _spec(fit_cache="c"), _spec(fit_cache="c", depth_estimate="first-opaque")
+    assert same_fits(cached, lines(0.1), cached_front, lines(0.2, "B", reused=True))  # one cache
+    assert same_fits(default, lines(0.1), front, lines(0.2))  # trained alike on machine A
+    assert not same_fits(default, lines(0.1), front, lines(0.2, "B"))
+    assert not same_fits(default, lines(0.1), _spec(**{"trainer.seed": 1}), lines(0.2))
+    # Loaded from another cache: the machine says nothing, the depth to the bit does.
+    assert not same_fits(default, lines(0.1), _spec(fit_cache="d"), lines(0.2, reused=True))
+    assert same_fits(default, lines(0.1), _spec(fit_cache="d"), lines(0.1, reused=True))

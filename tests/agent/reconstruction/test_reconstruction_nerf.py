@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from rgbgrasp_agent.grasping import make_detector
 from rgbgrasp_agent.nerf import preset, synthetic
 from rgbgrasp_agent.nerf.encodings import HashGridConfig
 from rgbgrasp_agent.policy import GraspingAgent
-from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
+from rgbgrasp_agent.reconstruction.nerf import READOUT_OPTIONS, NerfReconstructor
 
 WORKSPACE = ((0.30, -0.15, 0.0), (0.60, 0.15, 0.30))
 
@@ -154,6 +155,12 @@ def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, t
     second = again.reconstruct(obs)
     assert second.reused
     np.testing.assert_array_equal(second.surface_points(), first.surface_points())
+    # What only reads a fit (READOUT_OPTIONS) loads it too.
+    readout = {"cloud_stride": 2, "depth_estimate": "first-opaque", "obstacle_gap_m": 0.01}
+    assert set(readout) < set(READOUT_OPTIONS)
+    assert set(READOUT_OPTIONS) <= set(inspect.signature(NerfReconstructor).parameters)
+    read = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path, **readout)
+    assert read.reconstruct(obs).reused
     # Another step count, or other views, is another fit.
     other = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2, fit_cache=tmp_path)
     assert not other.reconstruct(obs).reused

@@ -1,0 +1,256 @@
+"""Variants of the decision benchmark that are draws of one configuration, pooled.
+
+A NeRF agent's decision on a state depends on its fit, and the fit on the trainer's seed (and on
+the machine that trained it): on the benchmark's 144 states the default agent succeeded 0.81
+with trainer seed 0 and 0.69 with seed 1 on one machine, as far apart as any lever. So a
+variant that trains its own fits is judged over several fits, not on one.
+
+Two variants are draws of one configuration when their specs (`variants.json`) differ only in
+`trainer.seed` and `fit_cache` among the reconstructor options (where a fit is stored changes
+nothing it decides); variants on the same fits are one draw (`same_fits`: they load them from
+one fit cache, or each trained them with the same options on the same machine). A
+configuration with two draws or more gets rows pooled over them: per state, the successes over
+its draws (y) of the draws made (x); the rate sum y / sum x with the states as the independent
+units (`statistics.ratio_ci95`); and paired differences against the references and the chosen
+variant's configuration on the states all their draws decided
+(`statistics.paired_ratio_difference`: the state's difficulty, shared by both, drops out).
+Where the reference has a draw on the same fits as each of the configuration's (a variant that
+only reads the default's fits otherwise), it is compared with those draws alone.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from rgbgrasp_env.protocol.statistics import (
+    excludes_zero,
+    paired_ratio_difference,
+    ratio_ci95,
+    round4,
+    round_interval,
+)
+
+DRAW_OPTIONS = ("trainer.seed", "fit_cache")
+"""Reconstructor options that make another draw of a configuration, not another one."""
+
+
+def configuration_key(spec: Mapping[str, Any]) -> str:
+    """What a variant's spec (`variants.json` entry) configures, without `DRAW_OPTIONS`."""
+    options = dict(spec.get("options") or {})
+    reconstructor = {
+        k: v
+        for k, v in (options.get("reconstructor_options") or {}).items()
+        if k not in DRAW_OPTIONS
+    }
+    if reconstructor:
+        options["reconstructor_options"] = reconstructor
+    else:
+        options.pop("reconstructor_options", None)
+    return json.dumps({"factory": spec.get("factory"), "options": options}, sort_keys=True)
+
+
+def fit_options(spec: Mapping[str, Any]) -> str:
+    """What shapes a variant's fits: its policy and options without the detector's and
+    without the reconstructor options that only read a fit (`READOUT_OPTIONS`)."""
+    from rgbgrasp_agent.reconstruction.nerf import READOUT_OPTIONS
+
+    options = {k: v for k, v in (spec.get("options") or {}).items() if "detector" not in k}
+    options["reconstructor_options"] = {
+        k: v
+        for k, v in (options.get("reconstructor_options") or {}).items()
+        if k not in READOUT_OPTIONS
+    }
+    return json.dumps({"factory": spec.get("factory"), "options": options}, sort_keys=True)
+
+
+def fit_cache_of(spec: Mapping[str, Any]) -> str | None:
+    """The `fit_cache` a variant's reconstructor keeps its fits in, or None."""
+    cache = ((spec.get("options") or {}).get("reconstructor_options") or {}).get("fit_cache")
+    return None if cache is None else str(cache)
+
+
+def shares_fits(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
+    """Whether two variants' specs load the same fits: one fit cache, the same `fit_options`."""
+    cache = fit_cache_of(a)
+    return cache is not None and cache == fit_cache_of(b) and fit_options(a) == fit_options(b)
+
+
+def trained_on(lines: Sequence[Mapping]) -> str | None:
+    """The machine a variant trained all its fits on, or None: some were loaded from a fit
+    cache (`timing["reconstruction_reused"]`), or they were trained on several machines."""
+    machines = {x.get("machine") for x in lines}
+    reused = any((x.get("timing") or {}).get("reconstruction_reused") for x in lines)
+    return None if reused or len(machines) != 1 else machines.pop()
+
+
+def same_rmse(a: Sequence[Mapping], b: Sequence[Mapping]) -> bool:
+    """Whether two variants' decision lines have a depth RMSE on some common state and the
+    same one to the bit on every such state: the same fits, read the same way."""
+    rmse_a = {x["state"]: x.get("depth_rmse_m") for x in a}
+    common = [
+        (rmse_a[x["state"]], x.get("depth_rmse_m"))
+        for x in b
+        if x["state"] in rmse_a and x.get("depth_rmse_m") is not None
+    ]
+    return bool(common) and all(p == q for p, q in common)
+
+
+def same_fits(
+    spec_a: Mapping[str, Any],
+    lines_a: Sequence[Mapping],
+    spec_b: Mapping[str, Any],
+    lines_b: Sequence[Mapping],
+) -> bool:
+    """Whether two variants decided on the same fits: they load them from one fit cache
+    (`shares_fits`); or both trained them with the same `fit_options` on one machine
+    (`trained_on`: training is deterministic on a machine, the benchmark's reruns there agreed
+    to the bit); or their depth RMSE agrees on every state (`same_rmse`)."""
+    if shares_fits(spec_a, spec_b) or same_rmse(lines_a, lines_b):
+        return True
+    machine = trained_on(lines_a)
+    return (
+        machine is not None
+        and machine == trained_on(lines_b)
+        and fit_options(spec_a) == fit_options(spec_b)
+    )
+
+
+def draw_groups(specs: Mapping[str, Mapping], lines: Sequence[Mapping]) -> dict[str, list[str]]:
+    """{name of a configuration's first variant: its variants that are distinct draws (no two
+    on the same fits)}, for the configurations with at least two, in the order the variants
+    first decided."""
+    order = [v for v in dict.fromkeys(x["variant"] for x in lines) if v in specs]
+    by_variant = {name: [x for x in lines if x["variant"] == name] for name in order}
+    groups: dict[str, list[str]] = {}
+    for name in order:
+        draws = groups.setdefault(configuration_key(specs[name]), [])
+        if not any(
+            same_fits(specs[d], by_variant[d], specs[name], by_variant[name]) for d in draws
+        ):
+            draws.append(name)
+    return {draws[0]: draws for draws in groups.values() if len(draws) >= 2}
+
+
+def matching_draws(
+    draws: Sequence[str],
+    reference: Sequence[str],
+    specs: Mapping[str, Mapping],
+    lines: Sequence[Mapping],
+) -> list[str] | None:
+    """The draw of `reference` on the same fits as each of `draws`, in their order; None
+    unless every one has such a partner."""
+    by_variant = {name: [x for x in lines if x["variant"] == name] for name in [*draws, *reference]}
+    partners = []
+    for d in draws:
+        partner = next(
+            (
+                r
+                for r in reference
+                if r in specs and same_fits(specs[d], by_variant[d], specs[r], by_variant[r])
+            ),
+            None,
+        )
+        if partner is None:
+            return None
+        partners.append(partner)
+    return partners
+
+
+def _successes(lines: Sequence[Mapping], draws: Sequence[str], states: Sequence[str]) -> list:
+    """[(successes over `draws`, len(draws))] per state."""
+    won = {(x["variant"], x["state"]) for x in lines if x["outcome"] == "success"}
+    return [(sum((d, s) in won for d in draws), len(draws)) for s in states]
+
+
+def pooled_rows(
+    lines: Sequence[Mapping],
+    specs: Mapping[str, Mapping],
+    cells: Sequence[tuple[str, str]],
+    references: Sequence[str],
+    chosen: str | None,
+) -> list[dict]:
+    """Per configuration with several draws, per cell and over all cells (scene and materials
+    "all"): its pooled success rate with the 95 % interval over states, the rate of each draw,
+    and its paired difference from each reference variant (one draw each: they train no fit)
+    and from the chosen variant's configuration (pooled too, when it is not this one)."""
+    groups = draw_groups(specs, lines)
+    chosen_group = next((g for g, draws in groups.items() if chosen in draws), None)
+    against: dict[str, list[str]] = {r: [r] for r in references}
+    if chosen_group is not None:
+        against[chosen_group] = groups[chosen_group]
+    decided: dict[str, set[str]] = {}
+    for x in lines:
+        decided.setdefault(x["variant"], set()).add(x["state"])
+    rows = []
+    for cell in [*cells, ("all", "all")]:
+        in_cell = {
+            x["state"]
+            for x in lines
+            if cell == ("all", "all") or (x["scene"], x["materials"]) == cell
+        }
+        for group, draws in groups.items():
+            states = sorted(in_cell.intersection(*(decided[d] for d in draws)))
+            if not states:
+                continue
+            mine = _successes(lines, draws, states)
+            rate = sum(y for y, _ in mine) / sum(x for _, x in mine)
+            per_draw = [
+                round4(sum(y for y, _ in _successes(lines, [d], states)) / len(states))
+                for d in draws
+            ]
+            base = {
+                "configuration": group,
+                "draws": ", ".join(draws),
+                "fits": len(draws),
+                "scene": cell[0],
+                "materials": cell[1],
+                "states": len(states),
+                "success_rate": round4(rate),
+                "success_rate_ci95": round_interval(
+                    ratio_ci95([y for y, _ in mine], [x for _, x in mine])
+                ),
+                "success_rate_per_fit": per_draw,
+            }
+            for reference, all_draws in against.items():
+                if reference == group or not all(r in decided for r in all_draws):
+                    continue
+                # Against the reference's fits of the same views where it has them (a
+                # difference free of the fits' scatter), else against all of its draws.
+                matched = matching_draws(draws, all_draws, specs, lines)
+                ref_draws = all_draws if matched is None else matched
+                common = [s for s in states if all(s in decided[r] for r in ref_draws)]
+                if not common:
+                    continue
+                a = _successes(lines, draws, common)
+                b = _successes(lines, ref_draws, common)
+                diff, interval = paired_ratio_difference(a, b)
+                ci = round_interval(interval)
+                rows.append(
+                    {
+                        **base,
+                        "reference": reference,
+                        "reference_draws": ", ".join(ref_draws),
+                        "same_fits": matched is not None,
+                        "paired_states": len(common),
+                        "difference": round4(diff),
+                        "difference_ci95": ci,
+                        "significant": excludes_zero(ci),
+                    }
+                )
+    return rows
+
+
+NOTES = (
+    "Variants that are draws of one configuration (their specs in `variants.json` differ only "
+    "in the reconstructor's `trainer.seed` and `fit_cache`; variants on the same fits count "
+    "once), pooled (`benchmarks/decision_draws.py`): `fits` draws, `success_rate` = successes "
+    "over all their decisions on the `states` every draw decided, its 95 % interval with the "
+    "states as the units; `success_rate_per_fit` per draw, in the order of `draws`. "
+    "`difference` = success_rate - the reference's on the `paired_states` both decided, the "
+    "reference pooled over its `reference_draws`: its draws on the same fits as this "
+    "configuration's where it has one for each (`same_fits`: a difference free of the fits' "
+    "scatter), else all of them; with its 95 % interval "
+    "(`statistics.paired_ratio_difference`); `significant` when it excludes 0."
+)
