@@ -36,33 +36,38 @@ DRAW_OPTIONS = ("trainer.seed", "fit_cache")
 """Reconstructor options that make another draw of a configuration, not another one."""
 
 
-def configuration_key(spec: Mapping[str, Any]) -> str:
-    """What a variant's spec (`variants.json` entry) configures, without `DRAW_OPTIONS`."""
-    options = dict(spec.get("options") or {})
+NOT_FIT_OPTIONS = ("detector", "detector_options", "select")
+"""Policy options (`method_policy`'s) that act after the reconstruction."""
+
+
+def _options_key(
+    spec: Mapping[str, Any], drop: Sequence[str], drop_reconstructor: Sequence[str]
+) -> str:
+    """A variant's factory and options as JSON, without the options `drop` and without the
+    reconstructor options `drop_reconstructor`."""
+    options = {k: v for k, v in (spec.get("options") or {}).items() if k not in drop}
     reconstructor = {
         k: v
-        for k, v in (options.get("reconstructor_options") or {}).items()
-        if k not in DRAW_OPTIONS
+        for k, v in (options.pop("reconstructor_options", None) or {}).items()
+        if k not in drop_reconstructor
     }
     if reconstructor:
         options["reconstructor_options"] = reconstructor
-    else:
-        options.pop("reconstructor_options", None)
     return json.dumps({"factory": spec.get("factory"), "options": options}, sort_keys=True)
+
+
+def configuration_key(spec: Mapping[str, Any]) -> str:
+    """What a variant's spec (`variants.json` entry) configures, without `DRAW_OPTIONS`."""
+    return _options_key(spec, (), DRAW_OPTIONS)
 
 
 def fit_options(spec: Mapping[str, Any]) -> str:
-    """What shapes a variant's fits: its policy and options without the detector's and
-    without the reconstructor options that only read a fit (`READOUT_OPTIONS`)."""
+    """What shapes a variant's fits: its policy and options without those that act after the
+    reconstruction (`NOT_FIT_OPTIONS`) and the reconstructor options that only read a fit
+    (`READOUT_OPTIONS`)."""
     from rgbgrasp_agent.reconstruction.nerf import READOUT_OPTIONS
 
-    options = {k: v for k, v in (spec.get("options") or {}).items() if "detector" not in k}
-    options["reconstructor_options"] = {
-        k: v
-        for k, v in (options.get("reconstructor_options") or {}).items()
-        if k not in READOUT_OPTIONS
-    }
-    return json.dumps({"factory": spec.get("factory"), "options": options}, sort_keys=True)
+    return _options_key(spec, NOT_FIT_OPTIONS, READOUT_OPTIONS)
 
 
 def fit_cache_of(spec: Mapping[str, Any]) -> str | None:
