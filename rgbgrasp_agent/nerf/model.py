@@ -48,6 +48,8 @@ DEPTH_KEYS = {
 }
 """`NerfModel.render_image`'s key of each of `DEPTH_ESTIMATES`."""
 
+DEPTH_MIN_ACCUMULATION = 0.5
+"""Opacity below which `NerfModel.render_depth` gives a pixel no depth."""
 FIRST_OPAQUE_LEVEL = 0.25
 """Opacity at which a ray's "first opaque" depth is read: a specular or transparent surface that
 stops a quarter of the light is a surface for the hand, although the median may lie behind it
@@ -257,7 +259,7 @@ class NerfModel(nn.Module):
         height: int,
         width: int,
         stride: int = 1,
-        min_accumulation: float = 0.5,
+        min_accumulation: float = DEPTH_MIN_ACCUMULATION,
         estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "expected",
     ) -> np.ndarray:
         """Z-depth (h, w) float32 in metres from an OpenCV camera, the `estimate` of each ray's

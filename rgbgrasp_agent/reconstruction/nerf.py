@@ -78,6 +78,12 @@ class NerfReconstruction:
     `FIRST_OPAQUE_LEVEL` opaque more than this in front of the cloud's depth there (or that
     gave the cloud no point at all) marks material where it first did: a reflection's or a
     pane's front surface, an object's edge in front of the table behind it."""
+    front_over_table_m: float | None = None
+    """None: off. Otherwise a ray whose depth (`depth_estimate`) lies within this height of the
+    table top (`Box.ground_z`), but that became `FIRST_OPAQUE_LEVEL` opaque more than
+    `FRONT_MIN_GAP_M` in front of it, reports that front (`front_over_table`): glass or a
+    bowl's floor over the table, which the median sees through. Rays that end on an object
+    keep their depth, so diffuse objects' edges do not grow."""
     reused: bool = False
     """Whether the fit was loaded from a `FitCache` instead of trained (its time then is not
     a reconstruction time); with `other_fits`, whether all of them were."""
@@ -105,20 +111,37 @@ class NerfReconstruction:
             ]
         return self._renders[stride]
 
-    def _cloud_depth(self, render: dict[str, np.ndarray]) -> np.ndarray:
-        """The cloud's z-depth (h, w) float32 of one view's render, 0 where it gives no point."""
+    def _read_depth(
+        self, render: dict[str, np.ndarray], pose: np.ndarray, stride: int, min_accumulation: float
+    ) -> np.ndarray:
+        """Z-depth (h, w) float32 of one view's render at `stride`: the `depth_estimate`, the
+        front over the table where `front_over_table_m` asks for it, 0 where the ray is less
+        opaque than `min_accumulation`."""
         from rgbgrasp_agent.nerf.model import DEPTH_KEYS
 
         depth = render[DEPTH_KEYS[self.depth_estimate]]
-        return np.where(render["accumulation"] >= self.min_accumulation, depth, 0.0).astype(
-            np.float32
-        )
+        ground_z = self.model.box.ground_z
+        if self.front_over_table_m is not None and ground_z is not None:
+            depth = front_over_table(
+                depth,
+                render["first_opaque_depth"],
+                render["accumulation"],
+                pose,
+                self.intrinsic_cv,
+                stride,
+                ground_z + self.front_over_table_m,
+            )
+        return np.where(render["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)
+
+    def _cloud_depth(self, render: dict[str, np.ndarray], pose: np.ndarray) -> np.ndarray:
+        """The cloud's z-depth (h, w) float32 of one view's render, 0 where it gives no point."""
+        return self._read_depth(render, pose, self.cloud_stride, self.min_accumulation)
 
     def surface_points(self) -> np.ndarray:
         """(N, 3) world points of the depth rendered at every `cloud_stride`-th pixel of the
         training views, rays less opaque than `min_accumulation` left out; not cleaned."""
         points = [
-            backproject(self._cloud_depth(render), pose, self.intrinsic_cv, self.cloud_stride)
+            backproject(self._cloud_depth(render, pose), pose, self.intrinsic_cv, self.cloud_stride)
             for pose, render in zip(self.cam2world_cv, self._cloud_renders(), strict=True)
         ]
         return np.concatenate(points) if points else np.zeros((0, 3))
@@ -139,7 +162,7 @@ class NerfReconstruction:
             return np.zeros((0, 3))
         points = []
         for pose, render in zip(self.cam2world_cv, self._cloud_renders(), strict=True):
-            surface = self._cloud_depth(render)
+            surface = self._cloud_depth(render, pose)
             front = render["first_opaque_depth"]
             nearer = (render["accumulation"] >= FIRST_OPAQUE_LEVEL) & (
                 (surface == 0.0) | (front < surface - self.obstacle_gap_m)
@@ -156,6 +179,21 @@ class NerfReconstruction:
         return cloud.astype(np.float32).astype(np.float64)
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
+        if self.front_over_table_m is not None:
+            from rgbgrasp_agent.nerf.model import DEPTH_MIN_ACCUMULATION
+
+            # the opacity floor of `NerfModel.render_depth`, so the rule alone differs
+            return {
+                i: self._read_depth(
+                    self.model.render_image(
+                        pose, self.intrinsic_cv, self.height, self.width, stride
+                    ),
+                    pose,
+                    stride,
+                    DEPTH_MIN_ACCUMULATION,
+                )
+                for i, pose in enumerate(self.cam2world_cv)
+            }
         return {
             i: self.model.render_depth(
                 pose,
@@ -169,12 +207,39 @@ class NerfReconstruction:
         }
 
 
+def front_over_table(
+    depth: np.ndarray,
+    front: np.ndarray,
+    accumulation: np.ndarray,
+    cam2world_cv: np.ndarray,
+    intrinsic_cv: np.ndarray,
+    stride: int,
+    below_z: float,
+) -> np.ndarray:
+    """Z-depth (h, w) of one view: `front` (the first `FIRST_OPAQUE_LEVEL` crossing) where
+    `depth` puts the ray's point lower than `below_z` (world z, metres) while the ray crossed
+    that opacity more than `FRONT_MIN_GAP_M` in front of it, `depth` elsewhere. Maps in metres at
+    pixels (stride * i, stride * j) of the OpenCV camera `cam2world_cv`, `intrinsic_cv`."""
+    from rgbgrasp_agent.nerf.model import FIRST_OPAQUE_LEVEL, FRONT_MIN_GAP_M
+
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64) * stride
+    k, pose = np.asarray(intrinsic_cv), np.asarray(cam2world_cv)
+    # world z of the point at z-depth d on each pixel's ray: pose_z + d * rise
+    rise = pose[2, 0] * (u - k[0, 2]) / k[0, 0] + pose[2, 1] * (v - k[1, 2]) / k[1, 1] + pose[2, 2]
+    low = pose[2, 3] + depth * rise < below_z
+    crossed = (accumulation >= FIRST_OPAQUE_LEVEL) & (front > 0)
+    use_front = low & crossed & (front < depth - FRONT_MIN_GAP_M)
+    return np.where(use_front, front, depth).astype(np.float32)
+
+
 READOUT_OPTIONS = (
     "cloud_stride",
     "config_cloud",
     "depth_estimate",
     "obstacle_gap_m",
     "consensus_seeds",
+    "front_over_table_m",
     "fit_cache",
 )
 """`NerfReconstructor` arguments that change what is made of a fit (its cloud, its depth, its
@@ -251,6 +316,11 @@ class NerfReconstructor:
         obstacle_gap_m: None (the default) gives no obstacle points; a gap in metres makes
             `NerfReconstruction.obstacle_points` mark material where rays became opaque more
             than that in front of the cloud's depth, for the detector's clearance checks only.
+        front_over_table_m: None (the default) reads each ray's `depth_estimate`; a height
+            in metres reads the ray's first opaque crossing instead where that estimate lies
+            within this height of the table top and the crossing well in front of it
+            (`NerfReconstruction.front_over_table_m`): transparent and specular objects over the
+            table, which the median sees through to the table behind.
         consensus_seeds: trainer seeds of further fits of each observation (none by
             default); their clouds become the reconstruction's obstacle points
             (`NerfReconstruction.other_fits`): a grasp then has to clear every fit's surfaces,
@@ -276,6 +346,7 @@ class NerfReconstructor:
         warm_start_steps: int | None = None,
         depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median",
         obstacle_gap_m: float | None = None,
+        front_over_table_m: float | None = None,
         consensus_seeds: tuple[int, ...] | list[int] = (),
         fit_cache: str | Path | None = None,
         **config_overrides: Any,
@@ -306,6 +377,11 @@ class NerfReconstructor:
         if obstacle_gap_m is not None and not obstacle_gap_m >= 0.0:
             raise ValueError(f"obstacle_gap_m must be None or >= 0 metres, got {obstacle_gap_m}")
         self.obstacle_gap_m = obstacle_gap_m
+        if front_over_table_m is not None and not front_over_table_m >= 0.0:
+            raise ValueError(
+                f"front_over_table_m must be None or >= 0 metres, got {front_over_table_m}"
+            )
+        self.front_over_table_m = front_over_table_m
         if fit_cache is not None and warm_start_steps is not None:
             raise ValueError(
                 "fit_cache stores fits from scratch; it cannot be combined with warm_start_steps"
@@ -372,6 +448,7 @@ class NerfReconstructor:
                 self.cloud_stride,
                 config=self.config_cloud,
                 depth_estimate=self.depth_estimate,
+                front_over_table_m=self.front_over_table_m,
                 reused=reused,
                 **extra,
             )

@@ -157,10 +157,15 @@ def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, t
     np.testing.assert_array_equal(second.surface_points(), first.surface_points())
     # What only reads a fit (READOUT_OPTIONS) loads it too.
     readout = {"cloud_stride": 2, "depth_estimate": "first-opaque", "obstacle_gap_m": 0.01}
+    readout["front_over_table_m"] = 0.005
     assert set(readout) < set(READOUT_OPTIONS)
     assert set(READOUT_OPTIONS) <= set(inspect.signature(NerfReconstructor).parameters)
     read = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path, **readout)
-    assert read.reconstruct(obs).reused
+    loaded = read.reconstruct(obs)
+    assert loaded.reused and loaded.front_over_table_m == 0.005
+    assert {k: v.shape for k, v in loaded.depth_maps(4).items()} == {
+        k: v.shape for k, v in second.depth_maps(4).items()
+    }
     # Another step count, or other views, is another fit.
     other = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2, fit_cache=tmp_path)
     assert not other.reconstruct(obs).reused
@@ -203,3 +208,27 @@ def test_consensus_seeds_make_the_other_fits_clouds_obstacle_points(obs, tmp_pat
     for bad in ([0], [1, 1]):
         with pytest.raises(ValueError, match="consensus_seeds"):
             NerfReconstructor(_tiny_config(), WORKSPACE, consensus_seeds=bad)
+
+
+def test_front_over_table_reads_the_front_only_where_the_depth_ends_on_the_table():
+    """A camera 0.5 m above the table looking straight down: the centre pixel's median on the
+    table with a front 5 cm above it reads the front; a median on an object, a front within
+    `FRONT_MIN_GAP_M` of the median, or a ray that never became opaque keep the median."""
+    from rgbgrasp_agent.reconstruction.nerf import front_over_table
+
+    pose = np.diag([1.0, -1.0, -1.0, 1.0])
+    pose[2, 3] = 0.5
+    k = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 1.0]])  # pixel (0, 0) central
+    cases = [  # median, front, accumulation -> read
+        (0.5, 0.45, 1.0, 0.45),  # glass over the table
+        (0.45, 0.40, 1.0, 0.45),  # the median on an object 5 cm up
+        (0.5, 0.495, 1.0, 0.5),  # front and median together: bare table
+        (0.5, 0.45, 0.2, 0.5),  # never opaque enough
+    ]
+    for median, front, acc, read in cases:
+        out = front_over_table(
+            np.full((1, 1), median), np.full((1, 1), front), np.full((1, 1), acc), pose, k, 1, 0.005
+        )
+        assert out[0, 0] == pytest.approx(read), (median, front, acc)
+    with pytest.raises(ValueError, match="front_over_table_m"):
+        NerfReconstructor(_tiny_config(), WORKSPACE, front_over_table_m=-0.01)
