@@ -450,7 +450,8 @@ NOTES = (
 )
 PAIRED_NOTES = (
     "Each variant against gt-depth, against rgbd-fused and against the chosen variant (the "
-    "agent's default), and a variant that reuses another's NeRF fits (a shared `fit_cache`) "
+    "agent's default), and a variant that loads another's NeRF fits (a shared `fit_cache` and "
+    "the same options that shape a fit) "
     "against that one too, on the states both decided: "
     "`difference` = success_rate - reference_success_rate, with its 95 % interval (MOVER with "
     "the pairs' correlation, `statistics.paired_proportion_difference`); `significant` when "
