@@ -58,8 +58,10 @@ from rgbgrasp_env.protocol.config import (
     field_docs,
 )
 from rgbgrasp_env.protocol.decision_states import (
+    ALL,
     DecisionState,
     build_pool,
+    in_cell,
     play_state,
     read_states,
     write_states,
@@ -91,7 +93,6 @@ CHOSEN = "rgbgrasp"
 OBSERVATION_FLAGS = ("num_views", "image_size", "robot", "rmse_stride")
 """`ProtocolConfig` fields that are options here: how a state is observed and measured."""
 RESULTS_NAME = "decision_benchmark"
-ALL = "all"
 """The scene and materials of the rows over every cell."""
 
 
@@ -295,11 +296,6 @@ class _Log:
 
 def _cells(states: Sequence[DecisionState]) -> list[tuple[str, str]]:
     return list(dict.fromkeys((s.scene, s.materials) for s in states))
-
-
-def in_cell(line: dict, cell: tuple[str, str]) -> bool:
-    """Whether a decision line belongs to `cell` (scene, materials); (ALL, ALL) holds all."""
-    return cell == (ALL, ALL) or (line["scene"], line["materials"]) == cell
 
 
 def summarize(lines: Sequence[dict], cells: Sequence[tuple[str, str]], chosen: str) -> list[dict]:

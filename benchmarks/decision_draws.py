@@ -24,6 +24,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from rgbgrasp_env.protocol.decision_states import ALL, in_cell
 from rgbgrasp_env.protocol.statistics import (
     excludes_zero,
     paired_ratio_difference,
@@ -122,14 +123,21 @@ def same_fits(
     )
 
 
+def _by_variant(lines: Sequence[Mapping]) -> dict[str, list[Mapping]]:
+    """{variant: its decision lines}, in the order the variants first decided."""
+    out: dict[str, list[Mapping]] = {}
+    for x in lines:
+        out.setdefault(x["variant"], []).append(x)
+    return out
+
+
 def draw_groups(specs: Mapping[str, Mapping], lines: Sequence[Mapping]) -> dict[str, list[str]]:
     """{name of a configuration's first variant: its variants that are distinct draws (no two
     on the same fits)}, for the configurations with at least two, in the order the variants
     first decided."""
-    order = [v for v in dict.fromkeys(x["variant"] for x in lines) if v in specs]
-    by_variant = {name: [x for x in lines if x["variant"] == name] for name in order}
+    by_variant = {v: x for v, x in _by_variant(lines).items() if v in specs}
     groups: dict[str, list[str]] = {}
-    for name in order:
+    for name in by_variant:
         draws = groups.setdefault(configuration_key(specs[name]), [])
         if not any(
             same_fits(specs[d], by_variant[d], specs[name], by_variant[name]) for d in draws
@@ -142,11 +150,10 @@ def matching_draws(
     draws: Sequence[str],
     reference: Sequence[str],
     specs: Mapping[str, Mapping],
-    lines: Sequence[Mapping],
+    by_variant: Mapping[str, Sequence[Mapping]],
 ) -> list[str] | None:
     """The draw of `reference` on the same fits as each of `draws`, in their order; None
-    unless every one has such a partner."""
-    by_variant = {name: [x for x in lines if x["variant"] == name] for name in [*draws, *reference]}
+    unless every one has such a partner. `by_variant`: {variant: its decision lines}."""
     partners = []
     for d in draws:
         partner = next(
@@ -163,9 +170,9 @@ def matching_draws(
     return partners
 
 
-def _successes(lines: Sequence[Mapping], draws: Sequence[str], states: Sequence[str]) -> list:
-    """[(successes over `draws`, len(draws))] per state."""
-    won = {(x["variant"], x["state"]) for x in lines if x["outcome"] == "success"}
+def _successes(won: set, draws: Sequence[str], states: Sequence[str]) -> list:
+    """[(successes over `draws`, len(draws))] per state; `won` holds the successful
+    (variant, state) pairs."""
     return [(sum((d, s) in won for d in draws), len(draws)) for s in states]
 
 
@@ -185,25 +192,31 @@ def pooled_rows(
     against: dict[str, list[str]] = {r: [r] for r in references}
     if chosen_group is not None:
         against[chosen_group] = groups[chosen_group]
-    decided: dict[str, set[str]] = {}
-    for x in lines:
-        decided.setdefault(x["variant"], set()).add(x["state"])
+    by_variant = _by_variant(lines)
+    decided = {v: {x["state"] for x in mine} for v, mine in by_variant.items()}
+    won = {(x["variant"], x["state"]) for x in lines if x["outcome"] == "success"}
+    # Against the reference's draws on the same fits where it has one for each (a difference
+    # free of the fits' scatter), else against all of them: {(group, reference): (draws, same)}.
+    compared: dict[tuple[str, str], tuple[list[str], bool]] = {}
+    for group, draws in groups.items():
+        for reference, all_draws in against.items():
+            if reference == group or not all(r in decided for r in all_draws):
+                continue
+            matched = matching_draws(draws, all_draws, specs, by_variant)
+            compared[(group, reference)] = (
+                (all_draws, False) if matched is None else (matched, True)
+            )
     rows = []
-    for cell in [*cells, ("all", "all")]:
-        in_cell = {
-            x["state"]
-            for x in lines
-            if cell == ("all", "all") or (x["scene"], x["materials"]) == cell
-        }
+    for cell in [*cells, (ALL, ALL)]:
+        here = {x["state"] for x in lines if in_cell(x, cell)}
         for group, draws in groups.items():
-            states = sorted(in_cell.intersection(*(decided[d] for d in draws)))
+            states = sorted(here.intersection(*(decided[d] for d in draws)))
             if not states:
                 continue
-            mine = _successes(lines, draws, states)
+            mine = _successes(won, draws, states)
             rate = sum(y for y, _ in mine) / sum(x for _, x in mine)
             per_draw = [
-                round4(sum(y for y, _ in _successes(lines, [d], states)) / len(states))
-                for d in draws
+                round4(sum(y for y, _ in _successes(won, [d], states)) / len(states)) for d in draws
             ]
             base = {
                 "configuration": group,
@@ -218,18 +231,15 @@ def pooled_rows(
                 ),
                 "success_rate_per_fit": per_draw,
             }
-            for reference, all_draws in against.items():
-                if reference == group or not all(r in decided for r in all_draws):
+            for reference in against:
+                if (group, reference) not in compared:
                     continue
-                # Against the reference's fits of the same views where it has them (a
-                # difference free of the fits' scatter), else against all of its draws.
-                matched = matching_draws(draws, all_draws, specs, lines)
-                ref_draws = all_draws if matched is None else matched
+                ref_draws, same = compared[(group, reference)]
                 common = [s for s in states if all(s in decided[r] for r in ref_draws)]
                 if not common:
                     continue
-                a = _successes(lines, draws, common)
-                b = _successes(lines, ref_draws, common)
+                a = _successes(won, draws, common)
+                b = _successes(won, ref_draws, common)
                 diff, interval = paired_ratio_difference(a, b)
                 ci = round_interval(interval)
                 rows.append(
@@ -237,7 +247,7 @@ def pooled_rows(
                         **base,
                         "reference": reference,
                         "reference_draws": ", ".join(ref_draws),
-                        "same_fits": matched is not None,
+                        "same_fits": same,
                         "paired_states": len(common),
                         "difference": round4(diff),
                         "difference_ci95": ci,

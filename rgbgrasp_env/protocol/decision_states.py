@@ -142,6 +142,16 @@ class DecisionState:
         return cls(**data)
 
 
+ALL = "all"
+"""The scene and materials of the cell that holds every state."""
+
+
+def in_cell(line: Mapping[str, Any], cell: tuple[str, str]) -> bool:
+    """Whether a decision line (or anything with "scene" and "materials") belongs to `cell`
+    (scene, materials); (ALL, ALL) holds all."""
+    return cell == (ALL, ALL) or (line["scene"], line["materials"]) == cell
+
+
 def state_id(scene: str, materials: str, trajectory: str, seed: int, attempt: int, method: str):
     return f"{scene}-{materials}-{trajectory}-seed{seed}-attempt{attempt}-{method}"
 
