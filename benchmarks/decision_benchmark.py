@@ -6,6 +6,7 @@ taken from logged clutter-removal rounds, and its grasp is executed from that ve
     python -m benchmarks.decision_benchmark --methods rgbgrasp --resume --threads 2
     python -m benchmarks.decision_benchmark --methods rgbd-fused --detector vgn  # a variant
     python -m benchmarks.decision_benchmark --report-only           # tables from the run dir
+    python -m benchmarks.decision_benchmark --verify rgbgrasp gt-depth  # logged = made again?
 
 A full clutter-removal table costs many hours on a CPU; this one costs one decision per state
 (seconds for the depth methods, about 20 s for a NeRF one). The pool
@@ -30,6 +31,14 @@ gt-depth and against rgbd-fused on the states both decided), and
 `decision_benchmark_fits.{json,md}`: the variants that are draws of one configuration (another
 trainer seed, another machine's fits) pooled over their fits (`benchmarks.decision_draws`),
 since one fit's luck moves a NeRF agent's success as much as any lever does.
+
+`policies.json` records what each variant's policy was built of, defaults included
+(`rgbgrasp_task.config_record`); a resume with a variant built otherwise (a changed default,
+retrained weights) is refused, naming what changed. `--verify VARIANT...` decides again, from
+each variant's spec in `variants.json`, a spread of the decisions the run holds of it
+(`--verify-count`) and compares them with the logged lines (grasp, outcome, failure kind, depth
+RMSE): a refactor that must not change results, or regenerated fit caches, are checked this
+way; it writes nothing to the run directory and exits 1 when a decision differs.
 """
 
 from __future__ import annotations
@@ -69,7 +78,12 @@ from rgbgrasp_env.protocol.decision_states import (
 from rgbgrasp_env.protocol.diagnosis import KINDS
 from rgbgrasp_env.protocol.executors import run_tasks, share_cores
 from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, rewrite_jsonl
-from rgbgrasp_env.protocol.run_dir import session_record
+from rgbgrasp_env.protocol.run_dir import (
+    AnotherConfigError,
+    check_policy_records,
+    policy_records,
+    session_record,
+)
 from rgbgrasp_env.protocol.statistics import (
     excludes_zero,
     made_reconstruction_seconds,
@@ -133,8 +147,10 @@ def open_run_dir(
     run_dir: Path, config: ProtocolConfig, states_file: Path, specs: Sequence[PolicySpec]
 ) -> list[dict]:
     """Create or check `run_dir` (its `config.json`: the environment settings and the pool's
-    hash; `variants.json`: each variant's spec) and return its complete decision lines;
-    `sessions.jsonl` gets a line per session that decides (`run_dir.session_record`)."""
+    hash; `variants.json`: each variant's spec; `policies.json`: what each variant's policy is
+    built of, defaults included, checked on every resume: `run_dir.check_policy_records`) and
+    return its complete decision lines; `sessions.jsonl` gets a line per session that decides
+    (`run_dir.session_record`)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     stored = {
         "environment": environment_json(config),
@@ -164,9 +180,16 @@ def open_run_dir(
                 "use another --out"
             )
         variants[spec.name] = new
-    variants_path.write_text(json.dumps(variants, indent=2) + "\n")
     log = run_dir / "decisions.jsonl"
     lines = read_jsonl(log)
+    records = policy_records(specs, config.fingers)
+    try:
+        warnings = check_policy_records(run_dir, records, {x["variant"] for x in lines})
+    except AnotherConfigError as error:
+        raise SystemExit(str(error)) from None
+    for warning in warnings:
+        print(warning, file=sys.stderr, flush=True)
+    variants_path.write_text(json.dumps(variants, indent=2) + "\n")
     rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
     return lines
 
@@ -598,9 +621,96 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     run.add_argument("--results", type=Path, default=RESULTS_DIR, help="where the tables go")
     run.add_argument(
+        "--verify",
+        nargs="+",
+        metavar="VARIANT",
+        help="decide again some of the decisions --out holds of these variants and compare "
+        "them with the logged ones; writes nothing",
+    )
+    run.add_argument(
+        "--verify-count",
+        type=int,
+        default=8,
+        help="decisions per variant that --verify makes again, spread over the pool (%(default)s)",
+    )
+    run.add_argument(
         "--chosen", default=CHOSEN, help="the variant that is the agent's default (%(default)s)"
     )
     return parser.parse_args(argv)
+
+
+VERIFIED_FIELDS = (
+    "grasp_pose", "width", "score", "num_grasps", "num_points", "outcome", "failure_reason",
+    "grasped_object", "kind", "depth_rmse_m",
+)  # fmt: skip
+"""What of a logged decision `--verify` compares with the one made again (not the seconds,
+threads or machine)."""
+
+
+def verify(args: argparse.Namespace, states: Sequence[DecisionState]) -> None:
+    """Decide again `args.verify_count` of the decisions `args.out` holds of each variant in
+    `args.verify`, spread over the pool's order, from the variant's stored spec and the run's
+    own environment settings, and compare `VERIFIED_FIELDS` with the logged lines; prints each
+    difference, writes nothing to the run directory, exits 1 when one differs."""
+    stored = json.loads((args.out / "config.json").read_text())
+    if stored["states_sha256"] != hashlib.sha256(args.states.read_bytes()).hexdigest():
+        raise SystemExit(f"{args.out} decided on other states than {args.states}")
+    specs = read_variant_specs(args.out)
+    unknown = [name for name in args.verify if name not in specs]
+    if unknown:
+        raise SystemExit(f"{args.out} holds no variant {unknown}; it holds {sorted(specs)}")
+    order = {s.id: i for i, s in enumerate(states)}
+    logged: dict[tuple[str, str], dict] = {}
+    for line in read_jsonl(args.out / "decisions.jsonl"):
+        if line["variant"] in args.verify and line["state"] in order:
+            logged.setdefault((line["variant"], line["state"]), line)
+    todo = []
+    for name in args.verify:
+        held = sorted((k for k in logged if k[0] == name), key=lambda k: order[k[1]])
+        if not held:
+            raise SystemExit(f"{args.out} holds no decision of {name!r} on these states")
+        count = min(max(args.verify_count, 1), len(held))
+        todo += [held[i * len(held) // count] for i in range(count)]
+    config = dataclasses.replace(
+        load_run_config(args.out),
+        policies=tuple(PolicySpec(**specs[name]) for name in args.verify),
+    )
+    made: dict[tuple[str, str], dict] = {}
+    collector = _Collector(made, len(todo))
+    run_tasks(DecisionWorker(config, states, args.threads), todo, collector, workers=args.workers)
+    differing = 0
+    for key in todo:
+        if key not in made:
+            differing += 1
+            print(f"{key[0]} {key[1]}: not decided again (an error)")
+            continue
+        changes = [
+            f"{field} {logged[key].get(field)!r} -> {made[key].get(field)!r}"
+            for field in VERIFIED_FIELDS
+            if logged[key].get(field) != made[key].get(field)
+        ]
+        differing += bool(changes)
+        print(f"{key[0]} {key[1]}: " + ("; ".join(changes) if changes else "as logged"))
+    print(f"{len(todo) - differing} of {len(todo)} decisions made again as logged")
+    if differing:
+        raise SystemExit(1)
+
+
+class _Collector:
+    """Keeps each decision line made again by `verify`, keyed by (variant, state)."""
+
+    def __init__(self, made: dict[tuple[str, str], dict], total: int) -> None:
+        self.made, self.total = made, total
+
+    def on_event(self, kind: str, payload: Any) -> None:
+        pass
+
+    def on_done(self, task: tuple[str, str], line: dict) -> None:
+        self.made[tuple(task)] = line
+        print(f"[{len(self.made)}/{self.total}] {task[0]} {task[1]}: decided again", flush=True)
+
+    def on_error(self, task: tuple[str, str], traceback: str) -> None:
+        print(f"{task[0]} {task[1]} failed:\n{traceback}", file=sys.stderr, flush=True)
 
 
 def build_states(args: argparse.Namespace) -> None:
@@ -650,6 +760,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.report_only:
         path = report(args.out, states, args.results, args.chosen)
         print(path.with_suffix(".md").read_text())
+        return
+    if args.verify:
+        verify(args, states)
         return
     specs = build_policies(args, DEFAULT_METHODS)
     check_policies_build(specs)

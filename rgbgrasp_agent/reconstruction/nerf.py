@@ -334,6 +334,9 @@ class NerfReconstructor:
     """
 
     uses_ground_truth = False
+    record_excludes = ("fit_cache",)
+    """Where fits are kept is no part of what a decision is made of
+    (`rgbgrasp_task.config_record`)."""
 
     def __init__(
         self,

@@ -11,7 +11,12 @@ from rgbgrasp_env.protocol.config import ProtocolConfig
 from rgbgrasp_env.protocol.executors import BACKENDS, run_tasks
 from rgbgrasp_env.protocol.progress import Progress
 from rgbgrasp_env.protocol.records import RoundKey, round_key
-from rgbgrasp_env.protocol.run_dir import RunLog, open_run_dir
+from rgbgrasp_env.protocol.run_dir import (
+    RunLog,
+    check_policy_records,
+    open_run_dir,
+    policy_records,
+)
 from rgbgrasp_env.protocol.runner import RoundWorker
 
 
@@ -42,6 +47,10 @@ def run_benchmark(
     directory. `report(run_dir)`, when given, writes the run's tables at the end, and also when
     a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one) stops the run, from the rounds
     committed before the stop; the interrupt is then raised again.
+
+    The policies with rounds to run are built here once and their records checked against the
+    run's (`run_dir.check_policy_records`): AnotherConfigError when one is built otherwise than
+    the rounds it already has (a changed default), before any round runs.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}: use one of {BACKENDS}")
@@ -52,6 +61,11 @@ def run_benchmark(
     todo = rounds_to_run(config, {round_key(r) for r in committed})
     if max_rounds is not None:
         todo = todo[:max_rounds]
+    running = [spec for spec in config.policies if spec.name in {key[0] for key in todo}]
+    records = policy_records(running, config.fingers)
+    held = {r["method"] for r in committed}
+    for warning in check_policy_records(run_dir, records, held):
+        print(warning, file=sys.stderr, flush=True)
     print(f"{run_dir}: {len(committed)} rounds done, {len(todo)} to run", flush=True)
     log = RunLog(run_dir)
     progress = Progress(

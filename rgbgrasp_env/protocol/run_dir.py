@@ -1,12 +1,14 @@
-"""The run directory: its config, its crash-safe logs, and recovery after an interruption.
+"""The run directory: its config, its policies' records, its crash-safe logs, and recovery after
+an interruption.
 
-Each session that opens it (a start, every resume) appends what shaped its results to
-`sessions.jsonl` (`session_record`: the package versions, the OpenGL backend, the machine), so
-that a rerun that does not match can be traced to its install. A round counts only once its
-line is in `rounds.jsonl`; its attempt lines reach the disk
-before that line. After a crash, `recover_run_dir` keeps the committed rounds and drops the
-attempt lines of a round that was cut off (it is rerun from its start), so a resumed run loses
-and repeats nothing.
+`policies.json` holds what each policy was built of (`check_policy_records`): a resume after a
+changed default is refused. Each session that opens it (a start, every resume) appends what
+shaped its results to `sessions.jsonl` (`session_record`: the package versions, the OpenGL
+backend, the machine), so that a rerun that does not match can be traced to its install. A
+round counts only once its line is in `rounds.jsonl`; its attempt lines reach the disk before
+that line. After a crash, `recover_run_dir` keeps the committed rounds and drops the attempt
+lines of a round that was cut off (it is rerun from its start), so a resumed run loses and
+repeats nothing.
 """
 
 from __future__ import annotations
@@ -16,11 +18,15 @@ import json
 import os
 import platform
 import sys
+from collections.abc import Iterable, Mapping
 from importlib import metadata
 from pathlib import Path
 
-from rgbgrasp_env.protocol.config import ProtocolConfig, config_to_json, same_config
+from rgbgrasp_env.protocol.config import PolicySpec, ProtocolConfig, config_to_json, same_config
 from rgbgrasp_env.protocol.records import machine_description, read_jsonl, rewrite_jsonl, round_key
+from rgbgrasp_env.robot import finger_hand
+from rgbgrasp_task.config_record import config_record, record_differences, record_sha256
+from rgbgrasp_task.workspace import Workspace
 
 RESULT_SHAPING_PACKAGES = (
     "mujoco", "numpy", "scipy", "torch", "gymnasium", "gymnasium-robotics", "trimesh", "coacd",
@@ -56,7 +62,9 @@ class AnotherConfigError(ValueError):
 def open_run_dir(config: ProtocolConfig, run_dir: Path) -> list[dict]:
     """Create `run_dir` with `config`'s config.json, or check that the one there is `config`
     (in either format, `config_from_json`; an old one is left as it is); make the logs
-    consistent (`recover_run_dir`) and return the committed round lines."""
+    consistent (`recover_run_dir`) and return the committed round lines. The policies' records
+    are checked apart (`check_policy_records`), by the caller that is about to run them:
+    building a policy may need what only a machine that runs it has (a checkpoint)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     path = run_dir / "config.json"
     if path.exists():
@@ -69,6 +77,59 @@ def open_run_dir(config: ProtocolConfig, run_dir: Path) -> list[dict]:
     with open(run_dir / "sessions.jsonl", "a") as f:
         f.write(json.dumps(session_record()) + "\n")
     return recover_run_dir(run_dir)
+
+
+POLICY_RECORDS_FILE = "policies.json"
+"""A run directory's record of each policy it was run with: {name: {"sha256", "record"}}
+(`rgbgrasp_task.config_record`)."""
+
+
+def policy_records(specs: Iterable[PolicySpec], fingers: str) -> dict[str, dict]:
+    """{name: {"sha256", "record"}} of each spec's policy, built here as the workers build it
+    (the default workspace, the hand of the environment's `fingers`): what the run's decisions
+    are made of, defaults included."""
+    hand = finger_hand(fingers)
+    records = {}
+    for spec in specs:
+        record = config_record(spec.build(Workspace(), hand))
+        records[spec.name] = {"sha256": record_sha256(record), "record": record}
+    return records
+
+
+def check_policy_records(
+    run_dir: Path, records: Mapping[str, dict], held: Iterable[str] = ()
+) -> list[str]:
+    """Check `records` (`policy_records`) against `run_dir`'s `POLICY_RECORDS_FILE` and add the
+    new ones to it. AnotherConfigError when a policy the run holds a record of is built
+    otherwise now (a changed default, other weights), naming what differs: its old and new
+    decisions would be mixed under one name. Returns warnings for policies in `held` (names
+    with results in the run) that have no record yet: a run made before records were kept, its
+    record taken from this build, unchecked."""
+    path = Path(run_dir) / POLICY_RECORDS_FILE
+    stored = json.loads(path.read_text()) if path.exists() else {}
+    warnings, held = [], set(held)
+    for name, entry in records.items():
+        old = stored.get(name)
+        if old is None:
+            if name in held:
+                warnings.append(
+                    f"{run_dir} holds results of {name!r} but no record of how it was built "
+                    f"(a run from before {POLICY_RECORDS_FILE}); recording this build's, "
+                    "unchecked against the earlier results"
+                )
+            stored[name] = dict(entry)
+        elif old["sha256"] != entry["sha256"]:
+            differences = record_differences(old["record"], entry["record"])
+            shown = "; ".join(differences[:8]) + (" ..." if len(differences) > 8 else "")
+            raise AnotherConfigError(
+                f"{run_dir}: policy {name!r} is built otherwise than the run's records of it "
+                f"({shown}); run it under another name or in another run directory, or, "
+                "where the change leaves its results as they were (a replay of logged rounds, "
+                f"the decision benchmark's --verify), delete its entry from {path} to record "
+                "this build"
+            )
+    path.write_text(json.dumps(stored, indent=2, sort_keys=True) + "\n")
+    return warnings
 
 
 def recover_run_dir(run_dir: Path) -> list[dict]:

@@ -241,3 +241,40 @@ def test_same_fits_by_cache_by_machine_or_by_depth():
     # Loaded from another cache: the machine says nothing, the depth to the bit does.
     assert not same_fits(default, lines(0.1), _spec(fit_cache="d"), lines(0.2, reused=True))
     assert same_fits(default, lines(0.1), _spec(fit_cache="d"), lines(0.1, reused=True))
+
+
+def test_verify_makes_logged_decisions_again_and_names_a_difference(states_file, tmp_path, capsys):
+    out = tmp_path / "run"
+    common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
+    main([*common, "--methods", "gt-depth", *OBSERVATION])
+    before = (out / "decisions.jsonl").read_text()
+    capsys.readouterr()
+    main([*common, "--verify", "gt-depth", "--verify-count", "5"])
+    printed = capsys.readouterr().out
+    assert "2 of 2 decisions made again as logged" in printed  # the pool holds two states
+    assert (out / "decisions.jsonl").read_text() == before  # nothing written
+    lines = read_jsonl(out / "decisions.jsonl")
+    lines[0]["width"] += 0.001  # as if the code had changed the grasp
+    (out / "decisions.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    with pytest.raises(SystemExit) as stop:
+        main([*common, "--verify", "gt-depth"])
+    assert stop.value.code == 1
+    printed = capsys.readouterr().out
+    assert f"gt-depth {lines[0]['state']}: width" in printed
+    assert "1 of 2 decisions made again as logged" in printed
+    with pytest.raises(SystemExit, match="no variant"):
+        main([*common, "--verify", "rgbgrasp"])
+
+
+def test_a_resume_with_a_variant_built_otherwise_is_refused(states_file, tmp_path):
+    out = tmp_path / "run"
+    common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
+    main([*common, "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])
+    records = json.loads((out / "policies.json").read_text())
+    assert records["gt-depth"]["record"]["hand"]["max_width"] == 0.08
+    records["gt-depth"]["record"]["select"] = "another:rule"  # as a changed default would
+    records["gt-depth"]["sha256"] = "0" * 64
+    (out / "policies.json").write_text(json.dumps(records))
+    with pytest.raises(SystemExit, match="built otherwise .*select"):
+        main([*common, "--methods", "gt-depth", *OBSERVATION, "--resume"])
+    assert len(read_jsonl(out / "decisions.jsonl")) == 1

@@ -3,6 +3,7 @@ runs' old one resumes as it is), trajectory files by label, and no agent code im
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -26,9 +27,16 @@ from rgbgrasp_env.protocol import (
     trajectory_file_entry,
     user_policy_spec,
 )
-from rgbgrasp_env.protocol.run_dir import AnotherConfigError, open_run_dir
+from rgbgrasp_env.protocol.run_dir import (
+    POLICY_RECORDS_FILE,
+    AnotherConfigError,
+    check_policy_records,
+    open_run_dir,
+    policy_records,
+)
 from rgbgrasp_env.trajectories import TrajectoryConfig, circular_trajectory
 from rgbgrasp_task.workspace import Workspace
+from tests.tiny import tiny_config
 
 COMMITTED_RUNS = sorted(
     p.parent
@@ -137,3 +145,38 @@ def test_a_config_with_unknown_fields_is_refused():
         config_from_json({"environment": {"fingers": "franka"}})
     with pytest.raises(ValueError, match="unknown fields"):
         config_from_json({**config_to_json(ProtocolConfig()), "num_object": 3})
+
+
+def test_a_resume_with_a_policy_built_otherwise_is_refused_before_any_round(
+    user_modules_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    """`policies.json` records each policy as built, defaults included: a default changed
+    between two sessions of one run stops the resume, naming what changed, and adds no round."""
+    import mypolicies
+
+    config = tiny_config((), rounds=2)
+    config = dataclasses.replace(config, policies=(user_policy_spec("mypolicies:make"),))
+    assert run_benchmark(config, tmp_path, max_rounds=1) == 0
+    stored = json.loads((tmp_path / POLICY_RECORDS_FILE).read_text())
+    assert stored["make"]["record"]["width"] == 0.08  # a default no option named
+    rounds = (tmp_path / "rounds.jsonl").read_text()
+    monkeypatch.setattr(mypolicies.TopDownOnObjects.__init__, "__defaults__", (0.07,))
+    with pytest.raises(
+        AnotherConfigError, match=r"'make' is built otherwise .*width: 0.08 -> 0.07"
+    ):
+        run_benchmark(config, tmp_path)
+    assert (tmp_path / "rounds.jsonl").read_text() == rounds
+    monkeypatch.undo()
+    assert run_benchmark(config, tmp_path) == 0  # built as before: it goes on
+    assert len((tmp_path / "rounds.jsonl").read_text().splitlines()) == 2
+
+
+def test_a_run_from_before_records_gets_one_with_a_warning(user_modules_dir: Path, tmp_path: Path):
+    spec = user_policy_spec("mypolicies:make")
+    records = policy_records([spec], "franka")
+    (warning,) = check_policy_records(tmp_path, records, held={"make"})
+    assert "no record of how it was built" in warning and "unchecked" in warning
+    assert check_policy_records(tmp_path, records, held={"make"}) == []  # recorded now
+    other = policy_records([user_policy_spec("mypolicies:make", name="new")], "franka")
+    assert check_policy_records(tmp_path, other) == []  # a new policy: nothing held, no warning
+    assert set(json.loads((tmp_path / POLICY_RECORDS_FILE).read_text())) == {"make", "new"}

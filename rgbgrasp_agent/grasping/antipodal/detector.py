@@ -34,6 +34,9 @@ class AntipodalGraspDetector:
     `hand` given here (or in `config`) is pinned: it wins over the scene's and the argument's.
     """
 
+    record_excludes = ("last_counts",)
+    """What the last detection counted, not what the detector is (`rgbgrasp_task.config_record`)."""
+
     def __init__(
         self,
         config: AntipodalDetectorConfig | None = None,

@@ -177,6 +177,10 @@ class VGNDetector:
             (`VGNDetector(path, quality_threshold=0.8, top_k=8)`).
     """
 
+    record_excludes = ("last_counts", "last_seconds")
+    """What the last detection counted and took, not what the detector is
+    (`rgbgrasp_task.config_record`)."""
+
     def __init__(
         self,
         checkpoint: str | Path | None = None,
