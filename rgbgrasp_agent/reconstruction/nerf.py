@@ -84,6 +84,10 @@ class NerfReconstruction:
     `FRONT_MIN_GAP_M` in front of it, reports that front (`front_over_table`): glass or a
     bowl's floor over the table, which the median sees through. Rays that end on an object
     keep their depth, so diffuse objects' edges do not grow."""
+    front_min_region_px: int = 1
+    """With `front_over_table_m`, the front is read only in regions of at least this many
+    such rays (8-connected, in the strided map of one view): glass shows as a patch, while a
+    lone ray's front over the bare table is a floater. 1 reads every one."""
     reused: bool = False
     """Whether the fit was loaded from a `FitCache` instead of trained (its time then is not
     a reconstruction time); with `other_fits`, whether all of them were."""
@@ -100,9 +104,12 @@ class NerfReconstruction:
         """(H, W) of the training views, pixels."""
         return self.height, self.width
 
-    def _cloud_renders(self) -> list[dict[str, np.ndarray]]:
-        """`NerfModel.render_image` of every training view at `cloud_stride`, rendered once
-        per stride for the cloud and the obstacle points."""
+    def cloud_renders(self) -> list[dict[str, np.ndarray]]:
+        """`NerfModel.render_image` of every training view at `cloud_stride` (pixels
+        (stride * i, stride * j)), rendered once for the cloud, the obstacle points and studies
+        of the depth each readout gives (`benchmarks.studies.nerf_depth_by_material`): per
+        view a dict of (h, w) maps, `nerf.model.DEPTH_KEYS` depths (z, metres) and
+        `accumulation`."""
         stride = self.cloud_stride
         if stride not in self._renders:
             self._renders[stride] = [
@@ -130,19 +137,21 @@ class NerfReconstruction:
                 self.intrinsic_cv,
                 stride,
                 ground_z + self.front_over_table_m,
+                self.front_min_region_px,
             )
         return np.where(render["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)
 
-    def _cloud_depth(self, render: dict[str, np.ndarray], pose: np.ndarray) -> np.ndarray:
-        """The cloud's z-depth (h, w) float32 of one view's render, 0 where it gives no point."""
+    def cloud_depth(self, render: dict[str, np.ndarray], pose: np.ndarray) -> np.ndarray:
+        """The cloud's z-depth (h, w) float32 of one view's render (`cloud_renders`) seen from
+        `pose` (its cam2world_cv), 0 where it gives no point."""
         return self._read_depth(render, pose, self.cloud_stride, self.min_accumulation)
 
     def surface_points(self) -> np.ndarray:
         """(N, 3) world points of the depth rendered at every `cloud_stride`-th pixel of the
         training views, rays less opaque than `min_accumulation` left out; not cleaned."""
         points = [
-            backproject(self._cloud_depth(render, pose), pose, self.intrinsic_cv, self.cloud_stride)
-            for pose, render in zip(self.cam2world_cv, self._cloud_renders(), strict=True)
+            backproject(self.cloud_depth(render, pose), pose, self.intrinsic_cv, self.cloud_stride)
+            for pose, render in zip(self.cam2world_cv, self.cloud_renders(), strict=True)
         ]
         return np.concatenate(points) if points else np.zeros((0, 3))
 
@@ -161,8 +170,8 @@ class NerfReconstruction:
         if self.obstacle_gap_m is None:
             return np.zeros((0, 3))
         points = []
-        for pose, render in zip(self.cam2world_cv, self._cloud_renders(), strict=True):
-            surface = self._cloud_depth(render, pose)
+        for pose, render in zip(self.cam2world_cv, self.cloud_renders(), strict=True):
+            surface = self.cloud_depth(render, pose)
             front = render["first_opaque_depth"]
             nearer = (render["accumulation"] >= FIRST_OPAQUE_LEVEL) & (
                 (surface == 0.0) | (front < surface - self.obstacle_gap_m)
@@ -215,11 +224,13 @@ def front_over_table(
     intrinsic_cv: np.ndarray,
     stride: int,
     below_z: float,
+    min_region_px: int = 1,
 ) -> np.ndarray:
     """Z-depth (h, w) of one view: `front` (the first `FIRST_OPAQUE_LEVEL` crossing) where
     `depth` puts the ray's point lower than `below_z` (world z, metres) while the ray crossed
-    that opacity more than `FRONT_MIN_GAP_M` in front of it, `depth` elsewhere. Maps in metres at
-    pixels (stride * i, stride * j) of the OpenCV camera `cam2world_cv`, `intrinsic_cv`."""
+    that opacity more than `FRONT_MIN_GAP_M` in front of it, in 8-connected regions of at least
+    `min_region_px` such rays; `depth` elsewhere. Maps in metres at pixels (stride * i,
+    stride * j) of the OpenCV camera `cam2world_cv`, `intrinsic_cv`."""
     from rgbgrasp_agent.nerf.model import FIRST_OPAQUE_LEVEL, FRONT_MIN_GAP_M
 
     h, w = depth.shape
@@ -230,6 +241,12 @@ def front_over_table(
     low = pose[2, 3] + depth * rise < below_z
     crossed = (accumulation >= FIRST_OPAQUE_LEVEL) & (front > 0)
     use_front = low & crossed & (front < depth - FRONT_MIN_GAP_M)
+    if min_region_px > 1 and use_front.any():
+        from scipy import ndimage
+
+        regions, _ = ndimage.label(use_front, structure=np.ones((3, 3), bool))
+        sizes = np.bincount(regions.ravel())
+        use_front &= sizes[regions] >= min_region_px
     return np.where(use_front, front, depth).astype(np.float32)
 
 
@@ -240,6 +257,7 @@ READOUT_OPTIONS = (
     "obstacle_gap_m",
     "consensus_seeds",
     "front_over_table_m",
+    "front_min_region_px",
     "fit_cache",
 )
 """`NerfReconstructor` arguments that change what is made of a fit (its cloud, its depth, its
@@ -321,6 +339,10 @@ class NerfReconstructor:
             within this height of the table top and the crossing well in front of it
             (`NerfReconstruction.front_over_table_m`): transparent and specular objects over the
             table, which the median sees through to the table behind.
+        front_min_region_px: with `front_over_table_m`, read the front only in 8-connected
+            regions of at least this many such rays of a view's strided map (1: all of them):
+            `benchmarks.studies.nerf_depth_by_material` found the lone ones to be fronts over
+            the bare table.
         consensus_seeds: trainer seeds of further fits of each observation (none by
             default); their clouds become the reconstruction's obstacle points
             (`NerfReconstruction.other_fits`): a grasp then has to clear every fit's surfaces,
@@ -350,6 +372,7 @@ class NerfReconstructor:
         depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median",
         obstacle_gap_m: float | None = None,
         front_over_table_m: float | None = None,
+        front_min_region_px: int = 1,
         consensus_seeds: tuple[int, ...] | list[int] = (),
         fit_cache: str | Path | None = None,
         **config_overrides: Any,
@@ -385,6 +408,9 @@ class NerfReconstructor:
                 f"front_over_table_m must be None or >= 0 metres, got {front_over_table_m}"
             )
         self.front_over_table_m = front_over_table_m
+        if not (isinstance(front_min_region_px, int) and front_min_region_px >= 1):
+            raise ValueError(f"front_min_region_px must be an int >= 1, got {front_min_region_px}")
+        self.front_min_region_px = front_min_region_px
         if fit_cache is not None and warm_start_steps is not None:
             raise ValueError(
                 "fit_cache stores fits from scratch; it cannot be combined with warm_start_steps"
@@ -452,6 +478,7 @@ class NerfReconstructor:
                 config=self.config_cloud,
                 depth_estimate=self.depth_estimate,
                 front_over_table_m=self.front_over_table_m,
+                front_min_region_px=self.front_min_region_px,
                 reused=reused,
                 **extra,
             )

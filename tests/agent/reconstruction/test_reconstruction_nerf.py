@@ -232,3 +232,24 @@ def test_front_over_table_reads_the_front_only_where_the_depth_ends_on_the_table
         assert out[0, 0] == pytest.approx(read), (median, front, acc)
     with pytest.raises(ValueError, match="front_over_table_m"):
         NerfReconstructor(_tiny_config(), WORKSPACE, front_over_table_m=-0.01)
+
+
+def test_front_over_table_regions_smaller_than_asked_keep_the_median():
+    """A lone ray's front over the table is read with the default 1 and left out with 4; a 2 x 2
+    patch of them (glass) is read either way."""
+    from rgbgrasp_agent.reconstruction.nerf import front_over_table
+
+    pose = np.diag([1.0, -1.0, -1.0, 1.0])
+    pose[2, 3] = 0.5
+    k = np.array([[1e6, 0.0, 0.0], [0.0, 1e6, 0.0], [0.0, 0.0, 1.0]])  # every ray straight down
+    median = np.full((4, 6), 0.5)
+    front = median.copy()
+    front[0, 0] = 0.45  # a lone front
+    front[2:4, 3:5] = 0.45  # a patch
+    acc = np.ones_like(median)
+    every = front_over_table(median, front, acc, pose, k, 1, 0.005)
+    np.testing.assert_array_equal(every, front.astype(np.float32))
+    patches = front_over_table(median, front, acc, pose, k, 1, 0.005, min_region_px=4)
+    assert patches[0, 0] == 0.5 and np.all(patches[2:4, 3:5] == np.float32(0.45))
+    with pytest.raises(ValueError, match="front_min_region_px"):
+        NerfReconstructor(_tiny_config(), WORKSPACE, front_min_region_px=0)
