@@ -35,7 +35,7 @@ def fit_key(
     prior: Callable[[np.ndarray], np.ndarray] | None,
 ) -> str:
     """The hex digest naming one fit: views, config (its repr), steps, the prior's depth on the
-    first view (None: no prior), torch's version."""
+    first view computed with one torch thread (None: no prior), torch's version."""
     import torch
 
     digest = hashlib.sha256()
@@ -46,7 +46,15 @@ def fit_key(
     digest.update(repr(config).encode())
     digest.update(f"steps={steps} torch={torch.__version__} v={FIT_CACHE_VERSION}".encode())
     if prior is not None:
-        digest.update(np.ascontiguousarray(prior(np.asarray(rgb[0])), np.float32).tobytes())
+        # A network's reductions split by torch's thread count and their last bits follow:
+        # with the process's own count, a fit trained at one thread was missed at two.
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            depth = prior(np.asarray(rgb[0]))
+        finally:
+            torch.set_num_threads(threads)
+        digest.update(np.ascontiguousarray(depth, np.float32).tobytes())
     return digest.hexdigest()
 
 

@@ -253,3 +253,28 @@ def test_front_over_table_regions_smaller_than_asked_keep_the_median():
     assert patches[0, 0] == 0.5 and np.all(patches[2:4, 3:5] == np.float32(0.45))
     with pytest.raises(ValueError, match="front_min_region_px"):
         NerfReconstructor(_tiny_config(), WORKSPACE, front_min_region_px=0)
+
+
+def test_a_fits_key_does_not_depend_on_torch_threads():
+    """The shipped prior's depth on the first view enters the key; computed with the process's
+    own thread count, its last bits (and the key) changed between one and two threads at this
+    image size."""
+    import torch
+
+    from rgbgrasp_agent.reconstruction.fit_cache import fit_key
+    from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior
+
+    prior = load_shipped_prior()
+    rgb = np.random.default_rng(0).integers(0, 255, (1, 240, 320, 3), dtype=np.uint8)
+    poses, k = np.eye(4)[None], np.eye(3)
+    threads = torch.get_num_threads()
+    keys = []
+    try:
+        for n in (1, 2):
+            torch.set_num_threads(n)
+            keys.append(fit_key(rgb, poses, k, "config", 300, prior))
+    finally:
+        torch.set_num_threads(threads)
+    assert keys[0] == keys[1]
+    assert torch.get_num_threads() == threads
+    assert fit_key(rgb, poses, k, "config", 200, prior) != keys[0]
