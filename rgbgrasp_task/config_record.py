@@ -40,19 +40,26 @@ def record_sha256(record: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def record_differences(old: Any, new: Any, path: str = "") -> list[str]:
+def record_differences(
+    old: Any, new: Any, path: str = "", added: list[str] | None = None
+) -> list[str]:
     """The dotted paths at which two records differ, each with both values:
-    `["reconstructor.nerf_config.trainer.steps: 300 -> 200"]`."""
+    `["reconstructor.nerf_config.trainer.steps: 300 -> 200"]`. With an `added` list, the
+    fields only `new` has (a setting added to the code since `old` was recorded) go there
+    instead, as `"path: value"`."""
     if isinstance(old, Mapping) and isinstance(new, Mapping):
         differences = []
         for key in sorted(set(old) | set(new), key=str):
             where = f"{path}.{key}" if path else str(key)
             if key not in old:
-                differences.append(f"{where}: (absent) -> {_short(new[key])}")
+                if added is None:
+                    differences.append(f"{where}: (absent) -> {_short(new[key])}")
+                else:
+                    added.append(f"{where}: {_short(new[key])}")
             elif key not in new:
                 differences.append(f"{where}: {_short(old[key])} -> (absent)")
             else:
-                differences.extend(record_differences(old[key], new[key], where))
+                differences.extend(record_differences(old[key], new[key], where, added))
         return differences
     if old == new:
         return []

@@ -10,9 +10,8 @@ restored in an environment of the decision run's own settings (`decision_states.
 variant's policy (its spec in the run's `variants.json`, built as the benchmark builds it)
 reconstructs the views, and every view is rendered at the cloud's pixel stride
 (`NerfReconstruction.cloud_renders`). With a `fit_cache` in the variant's options the fits the
-benchmark trained are loaded, not trained again; the cache's key holds the prior's depth on the
-first view to the bit, which depends on torch's thread count, so run with the benchmark's
-`--threads` (1) to find them.
+benchmark trained are loaded, not trained again (a fit that is not there is trained, and takes
+a NeRF's time).
 
 Each pixel whose true ray (`gt_depth`, `gt_segmentation`) ends on an object, or on the table
 inside the workspace, is counted under that surface's material (`table`, `diffuse`, `specular`,

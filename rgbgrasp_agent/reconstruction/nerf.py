@@ -86,8 +86,8 @@ class NerfReconstruction:
     keep their depth, so diffuse objects' edges do not grow."""
     front_min_region_px: int = 1
     """With `front_over_table_m`, the front is read only in regions of at least this many
-    such rays (8-connected, in the strided map of one view): glass shows as a patch, while a
-    lone ray's front over the bare table is a floater. 1 reads every one."""
+    such rays (8-connected, in the strided map of one view): glass shows as a patch, a lone
+    ray's front is as likely a floater over the bare table. 1 reads every one."""
     reused: bool = False
     """Whether the fit was loaded from a `FitCache` instead of trained (its time then is not
     a reconstruction time); with `other_fits`, whether all of them were."""
@@ -340,9 +340,10 @@ class NerfReconstructor:
             (`NerfReconstruction.front_over_table_m`): transparent and specular objects over the
             table, which the median sees through to the table behind.
         front_min_region_px: with `front_over_table_m`, read the front only in 8-connected
-            regions of at least this many such rays of a view's strided map (1: all of them):
-            `benchmarks.studies.nerf_depth_by_material` found the lone ones to be fronts over
-            the bare table.
+            regions of at least this many such rays of a view's strided map (1: all of them).
+            At 4, on the decision benchmark's states (`nerf_depth_by_material.md`), it halved
+            the fronts read over the bare table and kept half the gain on glass; the decisions
+            did not follow (-0.02 over two draws), so it stays off.
         consensus_seeds: trainer seeds of further fits of each observation (none by
             default); their clouds become the reconstruction's obstacle points
             (`NerfReconstruction.other_fits`): a grasp then has to clear every fit's surfaces,

@@ -101,10 +101,12 @@ def check_policy_records(
 ) -> list[str]:
     """Check `records` (`policy_records`) against `run_dir`'s `POLICY_RECORDS_FILE` and add the
     new ones to it. AnotherConfigError when a policy the run holds a record of is built
-    otherwise now (a changed default, other weights), naming what differs: its old and new
-    decisions would be mixed under one name. Returns warnings for policies in `held` (names
-    with results in the run) that have no record yet: a run made before records were kept, its
-    record taken from this build, unchecked."""
+    otherwise now (a changed default, other weights, a setting removed), naming what differs:
+    its old and new decisions would be mixed under one name. A setting the stored record lacks
+    is one the code gained since, whose default, by this project's rule, does what the code did
+    before: it is added to the record with a warning. Also warns for policies in `held` (names
+    with results in the run) without any record: a run made before records were kept, its
+    record taken from this build, unchecked. Returns the warnings."""
     path = Path(run_dir) / POLICY_RECORDS_FILE
     stored = json.loads(path.read_text()) if path.exists() else {}
     warnings, held = [], set(held)
@@ -118,8 +120,12 @@ def check_policy_records(
                     "unchecked against the earlier results"
                 )
             stored[name] = dict(entry)
-        elif old["sha256"] != entry["sha256"]:
-            differences = record_differences(old["record"], entry["record"])
+            continue
+        if old["sha256"] == entry["sha256"]:
+            continue
+        added: list[str] = []
+        differences = record_differences(old["record"], entry["record"], added=added)
+        if differences:
             shown = "; ".join(differences[:8]) + (" ..." if len(differences) > 8 else "")
             raise AnotherConfigError(
                 f"{run_dir}: policy {name!r} is built otherwise than the run's records of it "
@@ -128,6 +134,11 @@ def check_policy_records(
                 f"the decision benchmark's --verify), delete its entry from {path} to record "
                 "this build"
             )
+        warnings.append(
+            f"policy {name!r} has settings its record in {path} lacks, added to the code since "
+            f"({'; '.join(added)}); taking them as their defaults were"
+        )
+        stored[name] = dict(entry)
     path.write_text(json.dumps(stored, indent=2, sort_keys=True) + "\n")
     return warnings
 

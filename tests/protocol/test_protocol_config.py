@@ -180,3 +180,23 @@ def test_a_run_from_before_records_gets_one_with_a_warning(user_modules_dir: Pat
     other = policy_records([user_policy_spec("mypolicies:make", name="new")], "franka")
     assert check_policy_records(tmp_path, other) == []  # a new policy: nothing held, no warning
     assert set(json.loads((tmp_path / POLICY_RECORDS_FILE).read_text())) == {"make", "new"}
+
+
+def test_a_setting_added_to_the_code_since_is_taken_with_a_warning(
+    user_modules_dir: Path, tmp_path: Path
+):
+    """A record that lacks a field the code has gained since (its default does what the code
+    did before) is brought up to date with a warning; a field that went away is refused."""
+    records = policy_records([user_policy_spec("mypolicies:make")], "franka")
+    check_policy_records(tmp_path, records)
+    path = tmp_path / POLICY_RECORDS_FILE
+    stored = json.loads(path.read_text())
+    older = {k: v for k, v in stored["make"]["record"].items() if k != "resets"}
+    path.write_text(json.dumps({"make": {"sha256": "old", "record": older}}))
+    (warning,) = check_policy_records(tmp_path, records, held={"make"})
+    assert "lacks" in warning and "resets: 0" in warning
+    assert json.loads(path.read_text()) == stored
+    gone = {**stored["make"]["record"], "retired_option": 3}
+    path.write_text(json.dumps({"make": {"sha256": "old", "record": gone}}))
+    with pytest.raises(AnotherConfigError, match=r"retired_option: 3 -> \(absent\)"):
+        check_policy_records(tmp_path, records, held={"make"})
