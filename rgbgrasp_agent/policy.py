@@ -183,8 +183,11 @@ class GraspingAgent:
         self, reconstruction: Reconstruction, obs: Mapping[str, np.ndarray]
     ) -> SceneEstimate:
         """The detector's view of `reconstruction`: its depth maps and cameras, and its cleaned
-        cloud built on first access, and its obstacle points where it has them."""
+        cloud built on first access, and its obstacle points and other readings where it has
+        them."""
         obstacle_points = getattr(reconstruction, "obstacle_points", None)
+        alternative_clouds = getattr(reconstruction, "alternative_clouds", None)
+        alternatives = {} if alternative_clouds is None else alternative_clouds(self.workspace)
         return SceneEstimate(
             cam2world_cv=reconstruction.cam2world_cv,
             intrinsic_cv=reconstruction.intrinsic_cv,
@@ -197,6 +200,10 @@ class GraspingAgent:
             obstacles=None
             if obstacle_points is None
             else lambda: PointCloud(obstacle_points(self.workspace)),
+            alternatives={
+                name: lambda cloud=cloud: PointCloud(cloud())
+                for name, cloud in alternatives.items()
+            },
         )
 
     def decide(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:

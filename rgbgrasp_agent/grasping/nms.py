@@ -46,11 +46,30 @@ def grasp_nms(
         best = remaining[0]
         kept.append(int(order[best]))
         rest = remaining[1:]
-        duplicate = (
-            (np.linalg.norm(pos[rest] - pos[best], axis=1) < distance)
-            & (app[rest] @ app[best] > cos_limit)
-            & (np.abs(clo[rest] @ clo[best]) > cos_limit)
+        duplicate = same_grasp(
+            pos[rest], app[rest], clo[rest], pos[best], app[best], clo[best], distance, cos_limit
         )
         alive[best] = False
         alive[rest[duplicate]] = False
     return np.asarray(kept, dtype=int)
+
+
+def same_grasp(
+    positions: np.ndarray,
+    approaches: np.ndarray,
+    closings: np.ndarray,
+    position: np.ndarray,
+    approach: np.ndarray,
+    closing: np.ndarray,
+    distance: float,
+    cos_limit: float,
+) -> np.ndarray:
+    """(N,) bool: which of the grasps (positions, approaches, closings: (N, 3)) are
+    near-duplicates of the one grasp (position, approach, closing: (3,)): TCPs closer than
+    `distance` (metres), approach axes and closing axes (up to sign) closer than the angle
+    whose cosine is `cos_limit`."""
+    return (
+        (np.linalg.norm(positions - position, axis=1) < distance)
+        & (approaches @ approach > cos_limit)
+        & (np.abs(closings @ closing) > cos_limit)
+    )

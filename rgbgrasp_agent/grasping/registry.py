@@ -18,10 +18,12 @@ DETECTORS: Registry = Registry(
     {
         "antipodal": "rgbgrasp_agent.grasping.antipodal:AntipodalGraspDetector",
         "vgn": "rgbgrasp_agent.grasping.vgn:VGNDetector",
+        "agreeing": "rgbgrasp_agent.grasping.agreement:AgreeingDetector",
     },
 )
-"""Grasp detectors by name: `antipodal` (built in, on the cloud) and `vgn` (VGN's network on a
-TSDF of the depth maps; needs `checkpoint=<path>`)."""
+"""Grasp detectors by name: `antipodal` (built in, on the cloud), `vgn` (VGN's network on a
+TSDF of the depth maps; needs `checkpoint=<path>`) and `agreeing` (a base detector's grasps
+that the reconstruction's other readings agree on; `base="antipodal"` by default)."""
 
 register_detector = DETECTORS.register
 unregister_detector = DETECTORS.unregister

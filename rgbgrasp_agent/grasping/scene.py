@@ -53,6 +53,10 @@ class SceneEstimate:
         obstacles: `() -> PointCloud` of material the reconstruction is unsure of and that may
             lie in front of the cloud's surfaces (`NerfReconstruction.obstacle_points`), called
             on first access to `obstacle_cloud`; None where the reconstruction gives none.
+        alternatives: `{name: () -> PointCloud}`, other readings of the same reconstruction
+            (another depth per ray of the same NeRF: `NerfReconstructor(agreement_readouts=
+            ...)`), each built on first access to `alternative(name).cloud`; a detector that
+            wants the grasps the readings agree on asks for them (`grasping.agreement`).
     """
 
     def __init__(
@@ -67,6 +71,7 @@ class SceneEstimate:
         hand: HandGeometry,
         rgb: np.ndarray | None = None,
         obstacles: Callable[[], PointCloud] | None = None,
+        alternatives: Mapping[str, Callable[[], PointCloud]] | None = None,
     ) -> None:
         self.cam2world_cv = np.asarray(cam2world_cv, dtype=float)
         self.intrinsic_cv = np.asarray(intrinsic_cv, dtype=float)
@@ -80,6 +85,8 @@ class SceneEstimate:
         self._cloud: PointCloud | None = None
         self._obstacles_factory = obstacles
         self._obstacles: PointCloud | None = None
+        self._alternative_factories = dict(alternatives or {})
+        self._alternatives: dict[str, PointCloud] = {}
         self.cloud_seconds = 0.0
         """Seconds spent building the cloud and the obstacle cloud (0 while nobody asked)."""
 
@@ -107,6 +114,43 @@ class SceneEstimate:
             self._obstacles = self._obstacles_factory()
             self.cloud_seconds += time.perf_counter() - start
         return self._obstacles
+
+    @property
+    def alternative_names(self) -> tuple[str, ...]:
+        """The names of the other readings of this reconstruction (`alternative`), in order."""
+        return tuple(self._alternative_factories)
+
+    def alternative(self, name: str) -> SceneEstimate:
+        """This scene with the cloud of the reading `name` (one of `alternative_names`) in place
+        of its own: the same cameras, depth maps, workspace, hand and obstacle points. The
+        seconds its cloud takes to build count in this scene's `cloud_seconds`."""
+        if name not in self._alternative_factories:
+            known = ", ".join(self.alternative_names) or "none"
+            raise KeyError(f"this scene has no reading {name!r} (it has: {known})")
+
+        def cloud() -> PointCloud:
+            if name not in self._alternatives:
+                start = time.perf_counter()
+                self._alternatives[name] = self._alternative_factories[name]()
+                self.cloud_seconds += time.perf_counter() - start
+            return self._alternatives[name]
+
+        def obstacles() -> PointCloud:
+            obstacle_cloud = self.obstacle_cloud
+            assert obstacle_cloud is not None
+            return obstacle_cloud
+
+        return SceneEstimate(
+            cam2world_cv=self.cam2world_cv,
+            intrinsic_cv=self.intrinsic_cv,
+            image_size=self.image_size,
+            depth_maps=self.depth_maps,
+            cloud=cloud,
+            workspace=self.workspace,
+            hand=self.hand,
+            rgb=self.rgb,
+            obstacles=None if self._obstacles_factory is None else obstacles,
+        )
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
         """{view index: z-depth map (m)} at pixels (stride * i, stride * j); cached per stride."""

@@ -11,7 +11,10 @@ carries a non-empty `failure_reason`, which the agent answers with "no grasp" an
 (`rgbgrasp_agent.reconstruction.nerf.NoReconstruction`). A reconstruction may also offer
 `obstacle_points(workspace) -> (K, 3)`: material it is unsure of that may lie in front of its
 cloud's surfaces, which the agent passes on as `SceneEstimate.obstacle_cloud` for the detector
-to keep the hand clear of (`NerfReconstruction.obstacle_points`).
+to keep the hand clear of (`NerfReconstruction.obstacle_points`), and
+`alternative_clouds(workspace) -> {name: () -> (N, 3)}`: other readings of the same
+reconstruction, which the agent passes on as `SceneEstimate.alternative(name)` for a detector
+that keeps the grasps they agree on (`NerfReconstruction.alternative_clouds`).
 """
 
 from __future__ import annotations

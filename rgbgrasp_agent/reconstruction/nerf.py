@@ -11,7 +11,7 @@ the one `rgbgrasp_agent.depth_prior` ships.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -95,6 +95,9 @@ class NerfReconstruction:
     """Fits of the same views with other trainer seeds (`NerfReconstructor(consensus_seeds=
     ...)`): their clouds are obstacle points of this one, so the hand clears every surface any
     fit shows and grasps only what this one shows."""
+    agreement_readouts: tuple[str, ...] = ()
+    """Other depths per ray (`nerf.model.DEPTH_ESTIMATES`) whose clouds a detector may ask to
+    agree with this one's (`alternative_clouds`, `grasping.agreement.AgreeingDetector`)."""
     _renders: dict[int, list[dict[str, np.ndarray]]] = field(
         default_factory=dict, init=False, repr=False
     )
@@ -187,6 +190,29 @@ class NerfReconstruction:
         # same NeRF gives the same grasps as it did there.
         return cloud.astype(np.float32).astype(np.float64)
 
+    def readout(self, depth_estimate: str) -> NerfReconstruction:
+        """This fit read with another depth per ray (`depth_estimate`) and nothing else: no
+        front over the table, obstacle points or other fits. It shares this one's renders, so
+        a second reading costs no rendering."""
+        other = replace(
+            self,
+            depth_estimate=depth_estimate,
+            front_over_table_m=None,
+            obstacle_gap_m=None,
+            other_fits=(),
+            agreement_readouts=(),
+        )
+        other._renders = self._renders
+        return other
+
+    def alternative_clouds(self, workspace: WorkspaceLike) -> dict[str, Callable[[], np.ndarray]]:
+        """`{readout: () -> (N, 3) cleaned world cloud, metres}` of the `agreement_readouts`,
+        each built when called (`SceneEstimate(alternatives=...)`)."""
+        return {
+            name: lambda name=name: self.readout(name).point_cloud(workspace)
+            for name in self.agreement_readouts
+        }
+
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
         if self.front_over_table_m is not None:
             from rgbgrasp_agent.nerf.model import DEPTH_MIN_ACCUMULATION
@@ -258,6 +284,7 @@ READOUT_OPTIONS = (
     "consensus_seeds",
     "front_over_table_m",
     "front_min_region_px",
+    "agreement_readouts",
     "fit_cache",
 )
 """`NerfReconstructor` arguments that change what is made of a fit (its cloud, its depth, its
@@ -348,6 +375,10 @@ class NerfReconstructor:
             default); their clouds become the reconstruction's obstacle points
             (`NerfReconstruction.other_fits`): a grasp then has to clear every fit's surfaces,
             against how much one fit's grasp depends on that fit. Each seed costs one more fit.
+        agreement_readouts: other depths per ray (`nerf.model.DEPTH_ESTIMATES`, none by
+            default) whose clouds the scene estimate carries as other readings
+            (`SceneEstimate.alternative`), for a detector that keeps the grasps they agree on
+            (`make_detector("agreeing")`); they cost a cloud each, no rendering.
         fit_cache: a directory of fitted models (`fit_cache.FitCache`): a fit it holds for
             the same views, config, steps and prior is loaded instead of trained, and each fit
             trained is stored there. For studies that change only what is made of a fit; not
@@ -375,6 +406,7 @@ class NerfReconstructor:
         front_over_table_m: float | None = None,
         front_min_region_px: int = 1,
         consensus_seeds: tuple[int, ...] | list[int] = (),
+        agreement_readouts: tuple[str, ...] | list[str] = (),
         fit_cache: str | Path | None = None,
         **config_overrides: Any,
     ) -> None:
@@ -401,6 +433,17 @@ class NerfReconstructor:
                 f"depth_estimate must be one of {DEPTH_ESTIMATES}, got {depth_estimate!r}"
             )
         self.depth_estimate = depth_estimate
+        if isinstance(agreement_readouts, str):
+            agreement_readouts = (agreement_readouts,)
+        for name in agreement_readouts:
+            if name not in DEPTH_ESTIMATES or name == depth_estimate:
+                raise ValueError(
+                    f"agreement_readouts must name depths of {DEPTH_ESTIMATES} other than "
+                    f"depth_estimate {depth_estimate!r}, got {list(agreement_readouts)}"
+                )
+        if len(set(agreement_readouts)) < len(agreement_readouts):
+            raise ValueError(f"agreement_readouts repeats a name: {list(agreement_readouts)}")
+        self.agreement_readouts = tuple(agreement_readouts)
         if obstacle_gap_m is not None and not obstacle_gap_m >= 0.0:
             raise ValueError(f"obstacle_gap_m must be None or >= 0 metres, got {obstacle_gap_m}")
         self.obstacle_gap_m = obstacle_gap_m
@@ -493,5 +536,9 @@ class NerfReconstructor:
             others.append(reconstruction(other, other_reused))
             reused = reused and other_reused
         return reconstruction(
-            model, reused, obstacle_gap_m=self.obstacle_gap_m, other_fits=tuple(others)
+            model,
+            reused,
+            obstacle_gap_m=self.obstacle_gap_m,
+            other_fits=tuple(others),
+            agreement_readouts=self.agreement_readouts,
         )

@@ -278,3 +278,44 @@ def test_a_fits_key_does_not_depend_on_torch_threads():
     assert keys[0] == keys[1]
     assert torch.get_num_threads() == threads
     assert fit_key(rgb, poses, k, "config", 200, prior) != keys[0]
+
+
+def test_agreement_readouts_reach_the_agreeing_detector_as_other_readings(obs, tmp_path):
+    """Each agreement readout is the same fit read with another depth, rendered once; the
+    agent hands them to the detector as the scene's other readings, and they do not change
+    which fit a cache finds."""
+    plain = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path)
+    alone = plain.reconstruct(obs)
+    assert alone.alternative_clouds(WORKSPACE) == {}
+    rec = NerfReconstructor(
+        _tiny_config(),
+        WORKSPACE,
+        steps=3,
+        fit_cache=tmp_path,
+        agreement_readouts=["first-opaque", "expected"],
+    )
+    both = rec.reconstruct(obs)
+    assert both.reused  # a readout option: the same fit
+    clouds = both.alternative_clouds(WORKSPACE)
+    assert list(clouds) == ["first-opaque", "expected"]
+    first_opaque = NerfReconstructor(
+        _tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path, depth_estimate="first-opaque"
+    ).reconstruct(obs)
+    np.testing.assert_array_equal(clouds["first-opaque"](), first_opaque.point_cloud(WORKSPACE))
+    np.testing.assert_array_equal(both.point_cloud(WORKSPACE), alone.point_cloud(WORKSPACE))
+    assert both.readout("expected")._renders is both._renders  # rendered once
+
+    agent = GraspingAgent(rec, make_detector("agreeing"), WORKSPACE)
+    plan = agent.decide(obs)
+    scene = plan.scene
+    assert scene.alternative_names == ("first-opaque", "expected")
+    counts = agent.detector.last_counts
+    assert plan.num_grasps == (counts["agreed"] or counts["grasps"])
+    np.testing.assert_array_equal(
+        scene.alternative("first-opaque").cloud.points, clouds["first-opaque"]()
+    )
+    with pytest.raises(ValueError, match="agreement_readouts"):
+        GraspingAgent(plain, make_detector("agreeing"), WORKSPACE).decide(obs)
+    for bad in (["median"], ["depth"], ["expected", "expected"]):
+        with pytest.raises(ValueError, match="agreement_readouts"):
+            NerfReconstructor(_tiny_config(), WORKSPACE, agreement_readouts=bad)
