@@ -110,3 +110,34 @@ def test_needs_other_readings_and_good_settings():
         AgreeingDetector(TopPointsDetector(), top_k=4)
     with pytest.raises(TypeError, match="grasp detector"):
         AgreeingDetector(object())
+
+
+def test_the_hand_judge_keeps_grasps_that_hold_on_the_other_reading():
+    """The antipodal detector's grasps on a box hold on the box's own cloud by the exact hand
+    model; on a reading where a wall stands in the fingers' way, or where the box is gone,
+    they do not, and the grasps that still hold are the ones kept."""
+    from rgbgrasp_agent.grasping.synthetic import Primitive, sample_scene
+
+    box = Primitive("box", (0.05, 0.12, 0.06), (0.45, 0.0), 0.0)
+    own = sample_scene([box], 20000, np.random.default_rng(0))
+    judge = AgreeingDetector(judge="hand")
+    grasps = judge.base.detect_points(own, WORKSPACE)
+    assert len(grasps) >= 5
+    table_z = 0.0
+    assert judge.held_on(grasps, own, table_z, PANDA_HAND).all()
+    table_only = own[own[:, 2] < 0.004]
+    assert not judge.held_on(grasps, table_only, table_z, PANDA_HAND).any()
+    # A thin wall 1 cm off the box's +x face, over its +y half: the grasps there (closing
+    # along x) put a finger in it, those on the -y half do not.
+    wall = np.stack(
+        np.meshgrid([0.485], np.linspace(0.0, 0.06, 13), np.linspace(0.01, 0.06, 12)), -1
+    )
+    walled = np.concatenate([own, wall.reshape(-1, 3)])
+    held = judge.held_on(grasps, walled, table_z, PANDA_HAND)
+    assert 0 < held.sum() < len(grasps)
+    assert all(g.position[1] < 0.005 for g, h in zip(grasps, held, strict=True) if h)
+    kept = judge.detect(_scene(own, walled=walled))
+    assert judge.last_counts["held walled"] == int(held.sum())
+    assert kept == [g for g, h in zip(grasps, held, strict=True) if h]
+    with pytest.raises(ValueError, match="judge"):
+        AgreeingDetector(judge="vote")
