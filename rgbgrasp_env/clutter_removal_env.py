@@ -157,9 +157,13 @@ class ClutterRemovalEnv(gym.Env):
     ## Episode End
     Terminated when the workspace is clear (no object left: grasped or lost, also when the
     step's capture lost the last ones), when the policy says `no_grasp`, or after
-    `max_consecutive_failures` (2) failed attempts in a row. Never truncated by the env: a
-    round ends within 2 x (number of objects) + 1 steps. When the episode terminates before
-    the capture, the returned observation is the last captured one (no trajectory is flown).
+    `max_consecutive_failures` (2) failed attempts in a row; a round ends within
+    2 x (number of objects) + 1 steps. Truncated when the capture after an attempt is refused
+    (`TrajectoryUnreachableError`): the attempt left an object where the trajectory would
+    bring the arm within `capture_clearance` of it, or a view is out of reach;
+    `info["capture_refused"]` says which view and why (it is "" on every other step), and the
+    round's counts stand. When the episode ends before the capture, the returned observation
+    is the last captured one.
 
     ## Info
     - `gt_depth` (V, H, W) float32: ground-truth z-depth of each view (metres, 0 = nothing hit;
@@ -404,7 +408,12 @@ class ClutterRemovalEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         grasp_pose, width, no_grasp = parse_action(action)
         world, robot = self._world, self._robot
-        info: dict[str, Any] = {"failure_reason": "", "grasped_object": None, "invalid_action": ""}
+        info: dict[str, Any] = {
+            "failure_reason": "",
+            "grasped_object": None,
+            "invalid_action": "",
+            "capture_refused": "",
+        }
         timing: dict[str, float] = {}
         if no_grasp:
             info["outcome"] = "no_grasp"
@@ -456,16 +465,24 @@ class ClutterRemovalEnv(gym.Env):
         )
         info["outcome"] = "success" if success else "failure"
         obs = _copy_obs(self._obs)
+        truncated = False
         if not terminated:
             t2 = time.perf_counter()
-            obs, capture_info = self._capture()
-            info.update(capture_info)
+            try:
+                obs, capture_info = self._capture()
+            except TrajectoryUnreachableError as error:
+                # The attempt left the clutter (or the arm) where the next views cannot be
+                # flown without pushing it: the round stops here, its counts as they are.
+                truncated, info["capture_refused"] = True, str(error)
+                info.update(self._round_info(), capture_moved_objects=[])
+            else:
+                info.update(capture_info)
+                terminated = not world.present.any()  # the capture lost the last object
             timing["capture_s"] = time.perf_counter() - t2
-            terminated = not world.present.any()  # the capture lost the last object
         else:
             info.update(self._round_info(), capture_moved_objects=[])
         info["timing"] = timing
-        return obs, float(success), terminated, False, info
+        return obs, float(success), terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """An overview image of the whole scene and robot (for videos), (480, 640, 3) uint8."""

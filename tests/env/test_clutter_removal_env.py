@@ -190,6 +190,34 @@ def test_a_grasp_in_empty_space_fails_with_a_reason():
     assert reward == 0 and info["failure_reason"] == "nothing_grasped"
 
 
+def test_a_capture_refused_after_an_attempt_truncates_the_round(monkeypatch):
+    """An attempt that leaves an object in the next trajectory's way ends the round there: the
+    step still reports the attempt, the observation is the last one captured, and
+    `capture_refused` says why; no exception escapes the step."""
+    env = make("RGBGrasp/Pile-v1", num_objects=2, max_consecutive_failures=3)
+    _, info = env.reset(seed=0)
+    assert "capture_refused" not in info
+    ws = env.unwrapped.workspace
+    empty = _grasp_action([ws.lower[0] + 0.01, ws.lower[1] + 0.01, 0.05])
+    _, _, terminated, truncated, info = env.step(empty)
+    assert not terminated and not truncated and info["capture_refused"] == ""
+
+    def refuse(traj, plans):
+        raise TrajectoryClearanceError(
+            "1 of 3 views of trajectory 'approach' cannot be captured: view 0 too close",
+            {0: "capture clearance"},
+        )
+
+    last = env.unwrapped._obs
+    monkeypatch.setattr(env.unwrapped, "_refuse_bad_views", refuse)
+    next_obs, reward, terminated, truncated, info = env.step(empty)
+    assert truncated and not terminated and reward == 0.0
+    assert "view 0 too close" in info["capture_refused"]
+    assert info["outcome"] == "failure" and info["attempts"] == 2
+    assert info["capture_moved_objects"] == [] and "capture_s" in info["timing"]
+    np.testing.assert_array_equal(next_obs["rgb"], last["rgb"])
+
+
 def test_user_mesh_folder(tmp_path):
     import trimesh
 
