@@ -183,7 +183,9 @@ class ClutterRemovalEnv(gym.Env):
       "name", "distance_m", "rotation_deg", "lost"} (empty when none did or no capture ran);
       `grasp_moved_objects` (from `step`): the same for the objects the grasp attempt moved,
       the lifted one left out, measured after the scene settled (empty for "no_grasp"): how
-      much a failed grasp disturbs the clutter the next decision sees.
+      much a failed grasp disturbs the clutter the next decision sees; `capture_refused`
+      (from `step`): why the capture after the attempt was refused, which truncates the
+      round ("" when it was not).
     Every array in `info` (and in the observation) is a fresh copy, never shared with the
     env, with another step's `info` or with the caller's trajectory array.
 
