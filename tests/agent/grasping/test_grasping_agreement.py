@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rgbgrasp_agent.grasping import PointCloud, SceneEstimate, make_detector
+from rgbgrasp_agent.grasping import SceneEstimate, make_detector
 from rgbgrasp_agent.grasping.agreement import AgreeingDetector
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import PANDA_HAND
+from tests.agent.grasping.scenes import scene_of
 
 WORKSPACE = ((0.30, -0.15, 0.0), (0.60, 0.15, 0.30))
 DOWN = np.diag([1.0, -1.0, -1.0])  # approach -z, closing -y
@@ -36,16 +37,7 @@ class TopPointsDetector:
 
 
 def _scene(own: np.ndarray, **readings: np.ndarray) -> SceneEstimate:
-    return SceneEstimate(
-        cam2world_cv=np.eye(4)[None],
-        intrinsic_cv=np.eye(3),
-        image_size=(4, 4),
-        depth_maps=lambda stride: {},
-        cloud=lambda: PointCloud(own),
-        workspace=WORKSPACE,
-        hand=PANDA_HAND,
-        alternatives={name: (lambda p=p: PointCloud(p)) for name, p in readings.items()},
-    )
+    return scene_of(own, WORKSPACE, **readings)
 
 
 def test_keeps_the_grasps_every_reading_gives_in_the_bases_order():

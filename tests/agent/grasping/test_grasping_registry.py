@@ -14,21 +14,7 @@ from rgbgrasp_agent.grasping import (
     unregister_detector,
 )
 from rgbgrasp_agent.grasping.antipodal import AntipodalGraspDetector
-from rgbgrasp_agent.grasping.scene import PointCloud, SceneEstimate
-from rgbgrasp_task.hand import PANDA_HAND
-
-
-def scene_of(points, workspace) -> SceneEstimate:
-    """A scene estimate holding only a cloud (no depth maps)."""
-    return SceneEstimate(
-        cam2world_cv=np.eye(4)[None],
-        intrinsic_cv=np.eye(3),
-        image_size=(1, 1),
-        depth_maps=lambda stride: {},
-        cloud=lambda: PointCloud(points),
-        workspace=workspace,
-        hand=PANDA_HAND,
-    )
+from tests.agent.grasping.scenes import scene_of
 
 
 class FixedDetector:
