@@ -8,7 +8,9 @@ on the scene's own cloud and keeps the grasps that each of its other readings
 (`SceneEstimate.alternative`) agrees on, judged one of two ways:
 
 - `judge="detections"`: the base detector, run on the other reading, gives the same grasp, up
-  to the near-duplicate tolerance of non-maximum suppression (`grasping.nms.same_grasp`).
+  to the near-duplicate tolerance of non-maximum suppression (`grasping.nms.same_grasp`). The
+  other reading replaces the cloud only, so the base must read `scene.cloud` (a detector on
+  the depth maps, as VGN, would agree with itself).
 - `judge="hand"`: the grasp itself holds on the other reading's cloud, by the exact hand model
   (`rgbgrasp_task.hand_collision`): no point in the fingers or the casing on the straight way
   in from the pre-grasp pose, and material between the pads. Any detector's grasps can be
