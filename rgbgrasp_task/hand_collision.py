@@ -1,5 +1,6 @@
-"""Exact point-versus-hand collision test of one grasp: the reference for any detector, and the
-hand model the failure diagnosis sets grasps against true surfaces with.
+"""Exact point-versus-hand collision test of one grasp, and the region its fingers close on:
+the reference for any detector, and the hand model the failure diagnosis sets grasps against
+true surfaces with.
 
 Slow next to the built-in detector's depth maps (it transforms the whole cloud per grasp) but
 exact, so it serves to verify a detector's grasps (tests use it on the built-in one), to filter
@@ -72,3 +73,17 @@ def in_collision(
     if table_z is not None and hand_below_table(grasp, table_z, hand):
         return True
     return bool(points_in_hand(points, grasp, hand, sweep, margin).any())
+
+
+def closing_region_mask(points: np.ndarray, grasp: Grasp, hand: HandGeometry) -> np.ndarray:
+    """Mask of the (N, 3) world points in the box the fingers sweep as they close: across
+    +-finger_width / 2 (TCP x), +-width / 2 (TCP y, the closing axis), from the casing's front
+    face to the fingertips (TCP z)."""
+    local = (np.asarray(points, dtype=float) - grasp.position) @ grasp.rotation
+    half = 0.5 * grasp.width
+    return (
+        (np.abs(local[:, 0]) <= 0.5 * hand.finger_width)
+        & (np.abs(local[:, 1]) <= half)
+        & (local[:, 2] >= hand.palm_z)
+        & (local[:, 2] <= hand.tip_z)
+    )

@@ -40,10 +40,11 @@ from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.nerf import preset
 from rgbgrasp_agent.policy import GraspingAgent, make_agent
 from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
-from rgbgrasp_env.protocol.diagnosis import closing_region_mask, true_surfaces
+from rgbgrasp_env.protocol.diagnosis import true_surfaces
 from rgbgrasp_env.protocol.round_loop import play_round
 from rgbgrasp_task.depth_metrics import depth_maps_rmse
 from rgbgrasp_task.hand import HandGeometry
+from rgbgrasp_task.hand_collision import closing_region_mask
 
 
 def closes_on_nothing(grasp, surfaces, hand: HandGeometry) -> bool:

@@ -31,7 +31,7 @@ from rgbgrasp_agent.grasping.nms import same_grasp
 from rgbgrasp_agent.grasping.scene import SceneEstimate
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import HandGeometry
-from rgbgrasp_task.hand_collision import points_in_hand
+from rgbgrasp_task.hand_collision import closing_region_mask, points_in_hand
 
 
 class AgreeingDetector:
@@ -174,13 +174,6 @@ class AgreeingDetector:
         for i, grasp in enumerate(grasps):
             if points_in_hand(above, grasp, hand, self.sweep_m).any():
                 continue
-            local = (above - grasp.position) @ grasp.rotation  # TCP frame
-            half = 0.5 * grasp.width
-            between = (
-                (np.abs(local[:, 0]) <= 0.5 * hand.finger_width)
-                & (np.abs(local[:, 1]) < half)
-                & (local[:, 2] >= hand.palm_z)
-                & (local[:, 2] <= hand.tip_z)
-            )
+            between = closing_region_mask(above, grasp, hand)
             held[i] = int(between.sum()) >= self.min_points_between
         return held

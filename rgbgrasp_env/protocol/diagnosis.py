@@ -49,7 +49,7 @@ from rgbgrasp_env.protocol.replay import replay_round
 from rgbgrasp_env.protocol.runner import make_env
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import HandGeometry
-from rgbgrasp_task.hand_collision import points_in_hand
+from rgbgrasp_task.hand_collision import closing_region_mask, points_in_hand
 from rgbgrasp_task.rotations import pose_from_position_quaternion
 
 SURFACE_SAMPLES = 5000
@@ -84,20 +84,6 @@ class GraspDiagnosis:
     the grasp or on its way in."""
     kind: str
     """One of `KINDS`."""
-
-
-def closing_region_mask(points: np.ndarray, grasp: Grasp, hand: HandGeometry) -> np.ndarray:
-    """Mask of the (N, 3) world points in the box the fingers sweep as they close: across
-    +-finger_width / 2 (TCP x), +-width / 2 (TCP y, the closing axis), from the casing's front
-    face to the fingertips (TCP z)."""
-    local = (np.asarray(points, dtype=float) - grasp.position) @ grasp.rotation
-    half = 0.5 * grasp.width
-    return (
-        (np.abs(local[:, 0]) <= 0.5 * hand.finger_width)
-        & (np.abs(local[:, 1]) <= half)
-        & (local[:, 2] >= hand.palm_z)
-        & (local[:, 2] <= hand.tip_z)
-    )
 
 
 def diagnose_grasp(
