@@ -19,8 +19,10 @@ import torch
 
 from benchmarks.results_file import write_results
 from rgbgrasp_agent.nerf import NerfTrainer, synthetic
+from rgbgrasp_agent.nerf.config import NerfConfig, preset
 from rgbgrasp_agent.nerf.encodings import HashEncoding, HashGridConfig, load_kernel
 from rgbgrasp_agent.nerf.fields import FieldConfig, NerfField
+from rgbgrasp_agent.nerf.fused_mlp import load_mlp_kernel
 from rgbgrasp_agent.nerf.views import Box
 from rgbgrasp_task.workspace import Workspace
 
@@ -47,12 +49,12 @@ def encoding_rate(cfg: HashGridConfig, backend: str, n: int, repeats: int) -> fl
     return n / best_of(run, repeats)
 
 
-def mlp_rate(dtype: str, n: int, repeats: int) -> float:
+def mlp_rate(dtype: str, backend: str, n: int, repeats: int) -> float:
     """Points per second through the field's MLPs (tiny grid), forward and backward."""
     cfg = FieldConfig(
         grid=HashGridConfig(num_levels=12, log2_hashmap_size=10, max_resolution=16), mlp_dtype=dtype
     )
-    field = NerfField(cfg, Box.around(Workspace()))
+    field = NerfField(cfg, Box.around(Workspace()), mlp_backend=backend)
     x = torch.rand(n, 3) * 0.3 + torch.tensor([0.3, -0.15, 0.0])
     d = torch.nn.functional.normalize(torch.randn(n, 3), dim=-1)
 
@@ -77,10 +79,10 @@ def training_views():
     return views, prior
 
 
-def step_seconds(preset: str, steps: int, views, prior) -> float:
-    """Median seconds of one training step of a preset on `views`, timed after the occupancy
-    grid's warm-up (so culling is on for `instant-ngp`)."""
-    trainer = NerfTrainer(preset, Box.around(Workspace()), prior)
+def step_seconds(config: str | NerfConfig, steps: int, views, prior) -> float:
+    """Median seconds of one training step of a preset (or config) on `views`, timed after the
+    occupancy grid's warm-up (so culling is on for `instant-ngp`)."""
+    trainer = NerfTrainer(config, Box.around(Workspace()), prior)
     trainer.add_views(views)
     sampler = trainer.config.sampler
     warmup = sampler.occupancy_warmup_steps + 1 if sampler.kind == "occupancy" else 3
@@ -128,21 +130,30 @@ def main() -> None:
             _row("hash encoding", name, "pytorch", "c++ kernel", "Mpts/s", torch_rate, cpp_rate)
         )
         print(rows[-1], flush=True)
-    f32, bf16 = (mlp_rate(dt, 2**16, args.repeats) / 1e6 for dt in ("float32", "bfloat16"))
-    rows.append(
-        _row(
-            "field MLPs",
-            f"hidden {FieldConfig().hidden_dim}",
-            "float32",
-            "bfloat16",
-            "Mpts/s",
-            f32,
-            bf16,
-        )
-    )
+    hidden = f"hidden {FieldConfig().hidden_dim}"
+    f32, bf16 = (mlp_rate(dt, "torch", 2**16, args.repeats) / 1e6 for dt in ("float32", "bfloat16"))
+    rows.append(_row("field MLPs", hidden, "float32", "bfloat16", "Mpts/s", f32, bf16))
     print(rows[-1], flush=True)
+    if load_mlp_kernel() is not None:
+        fused = mlp_rate("float32", "cpp", 2**16, args.repeats) / 1e6
+        rows.append(_row("field MLPs", hidden, "pytorch", "fused kernel", "Mpts/s", f32, fused))
+        print(rows[-1], flush=True)
     views, prior = training_views()
     base = step_seconds("rgbgrasp", args.steps, views, prior)
+    if load_mlp_kernel() is not None:
+        torch_mlps = preset("rgbgrasp", mlp_backend="torch")
+        rows.append(
+            _row(
+                "training step",
+                "2048 rays",
+                "rgbgrasp, pytorch MLPs",
+                "rgbgrasp (fused MLPs)",
+                "s",
+                step_seconds(torch_mlps, args.steps, views, prior),
+                base,
+            )
+        )
+        print(rows[-1], flush=True)
     for name in ("rgbgrasp-no-rank", "instant-ngp"):
         rows.append(
             _row(

@@ -21,6 +21,7 @@ from typing import Literal
 
 from .encodings import HashGridConfig
 from .fields import BackgroundConfig, FieldConfig, ProposalFieldConfig
+from .fused_mlp import MlpBackend
 
 
 @dataclass(frozen=True)
@@ -147,6 +148,13 @@ class NerfConfig:
     """The NeRF box extends the workspace by this much sideways and above."""
     box_below_m: float = 0.02
     """... and by this much below the table top."""
+    mlp_backend: MlpBackend = "auto"
+    """How the fields' MLPs run: ``auto`` through the fused CPU kernel (`fused_mlp`, 0.6-0.7x
+    the MLPs' time; PyTorch on CUDA or where the kernel cannot be built), ``cpp`` the kernel or
+    an error, ``torch`` PyTorch's layers. The kernel computes the same function in another
+    summation order, so a fit differs from a ``torch`` one in its last bits at first (as a fit
+    on another CPU does) and then as much as two fits do; fits before 2026-12-22 were
+    ``torch``."""
     solid_table_density: float = 0.0
     """If > 0, everything below the table top (``Box.ground_z``) gets this density (per
     normalised unit) on top of the learned one: the known tabletop as a backstop, so that rays

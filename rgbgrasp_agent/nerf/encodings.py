@@ -16,12 +16,7 @@ primes. Three implementations compute the same numbers:
 from __future__ import annotations
 
 import functools
-import hashlib
 import math
-import os
-import platform
-import sys
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -30,6 +25,8 @@ from typing import Literal
 import numpy as np
 import torch
 from torch import nn
+
+from .kernels import build_kernel
 
 PRIMES = (1, 2654435761, 805459861)
 """The spatial-hash primes of Instant-NGP, one per axis."""
@@ -73,62 +70,17 @@ class HashGridConfig:
         ]
 
 
-def _cache_dir() -> Path:
-    """Where the built kernel lives: one folder per source, torch version and machine type."""
-    root = os.environ.get("RGBGRASP_EXTENSION_DIR")
-    base = Path(root) if root else Path.home() / ".cache" / "rgbgrasp" / "torch_extensions"
-    key = hashlib.sha1(
-        _KERNEL_SOURCE.read_bytes()
-        + torch.__version__.encode()
-        + platform.machine().encode()
-        + platform.processor().encode()
-    ).hexdigest()[:12]
-    path = base / f"hashgrid_{key}"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
 @functools.lru_cache(maxsize=1)
 def load_kernel() -> ModuleType | None:
     """Build (first call on a machine, ~1 min) or load the C++ kernel; None if it cannot be built.
 
     Set ``RGBGRASP_NO_CPP=1`` to skip it. A failure warns once and the PyTorch path is used.
     """
-    if os.environ.get("RGBGRASP_NO_CPP"):
-        return None
-    try:
-        from torch.utils import cpp_extension
-
-        flags = ["-O3", "-fopenmp", "-ffast-math", "-fno-finite-math-only"]
-        if platform.machine() in ("x86_64", "AMD64"):
-            flags.append("-march=native")
-        build_dir = _cache_dir()
-        if not any(build_dir.glob("rgbgrasp_hashgrid*.so")):
-            # The only long silence of a first run: say what it is, once per machine.
-            print(
-                f"rgbgrasp.nerf: building the C++ hash-grid kernel in {build_dir} (once per "
-                "machine, about a minute)...",
-                file=sys.stderr,
-                flush=True,
-            )
-        return cpp_extension.load(
-            name="rgbgrasp_hashgrid",
-            sources=[str(_KERNEL_SOURCE)],
-            extra_cflags=flags,
-            extra_ldflags=["-fopenmp"],
-            build_directory=str(build_dir),
-            verbose=False,
-        )
-    except Exception as exc:  # noqa: BLE001 - any build failure means: use the fallback
-        warnings.warn(
-            "rgbgrasp.nerf: the C++ hash-grid kernel could not be built "
-            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
-            "falling back to the pure-PyTorch encoding, which is ~10x slower on the CPU. "
-            "Install a C++ compiler and ninja to get the fast path.",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-        return None
+    return build_kernel(
+        _KERNEL_SOURCE,
+        "hash-grid kernel",
+        "the pure-PyTorch encoding, which is ~10x slower on the CPU",
+    )
 
 
 class _HashGridFunction(torch.autograd.Function):

@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from .encodings import HashEncoding, HashGridConfig
+from .fused_mlp import MlpBackend, run_mlp
 from .views import Box
 
 
@@ -128,10 +129,17 @@ class ProposalFieldConfig:
 class NerfField(nn.Module):
     """Density from the encoded position, colour from density features and view direction."""
 
-    def __init__(self, config: FieldConfig, box: Box, generator: torch.Generator | None = None):
+    def __init__(
+        self,
+        config: FieldConfig,
+        box: Box,
+        generator: torch.Generator | None = None,
+        mlp_backend: MlpBackend = "auto",
+    ):
         super().__init__()
         self.config = config
         self.box = box
+        self.mlp_backend = mlp_backend
         self.encoding = HashEncoding(config.grid, generator)
         self.density_mlp = mlp(
             self.encoding.output_dim, config.hidden_dim, 1, 1 + config.geo_feat_dim
@@ -143,7 +151,7 @@ class NerfField(nn.Module):
     def _density_and_features(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.encoding(self.box.normalize(x))  # (N, L * F)
         with mlp_autocast(x.device, self.config.mlp_dtype):
-            out = self.density_mlp(h)
+            out = run_mlp(self.density_mlp, h, self.mlp_backend)
         out = out.float()
         sigma = trunc_exp(out[:, 0] + self.config.density_bias)  # (N,)
         return sigma, out[:, 1:]
@@ -170,7 +178,7 @@ class NerfField(nn.Module):
         sigma, geo = self._density_and_features(x)
         sh = self.encode_directions(d) if encoded_d is None else encoded_d
         with mlp_autocast(x.device, self.config.mlp_dtype):
-            rgb = self.color_mlp(torch.cat([geo, sh], dim=-1))
+            rgb = run_mlp(self.color_mlp, torch.cat([geo, sh], dim=-1), self.mlp_backend)
         return sigma, torch.sigmoid(rgb.float())
 
 
@@ -178,17 +186,22 @@ class ProposalField(nn.Module):
     """Density-only field that proposes where along a ray the fine samples should go."""
 
     def __init__(
-        self, config: ProposalFieldConfig, box: Box, generator: torch.Generator | None = None
+        self,
+        config: ProposalFieldConfig,
+        box: Box,
+        generator: torch.Generator | None = None,
+        mlp_backend: MlpBackend = "auto",
     ):
         super().__init__()
         self.config = config
         self.box = box
+        self.mlp_backend = mlp_backend
         self.encoding = HashEncoding(config.grid, generator)
         self.mlp = mlp(self.encoding.output_dim, config.hidden_dim, 1, 1)
 
     def density(self, x: torch.Tensor) -> torch.Tensor:
         """Density (N,) per normalised unit at world points x (N, 3)."""
-        out = self.mlp(self.encoding(self.box.normalize(x)))
+        out = run_mlp(self.mlp, self.encoding(self.box.normalize(x)), self.mlp_backend)
         return trunc_exp(out[:, 0] - 1.0)
 
 

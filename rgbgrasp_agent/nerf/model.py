@@ -84,10 +84,10 @@ class NerfModel(nn.Module):
         self.config = config
         self.box = box
         sc = config.sampler
-        self.field = NerfField(config.field, box, generator)
+        self.field = NerfField(config.field, box, generator, config.mlp_backend)
         self.background = BackgroundModel(config.background, box)
         self.proposals = nn.ModuleList(
-            [ProposalField(c, box, generator) for c in sc.proposal_fields]
+            [ProposalField(c, box, generator, config.mlp_backend) for c in sc.proposal_fields]
             if sc.kind == "proposal"
             else []
         )

@@ -1,0 +1,74 @@
+"""Building the NeRF's C++ CPU kernels (``hashgrid.cpp``, ``mlp.cpp``) with
+``torch.utils.cpp_extension`` into a per-machine cache, once.
+
+A kernel that cannot be built (no compiler, no ninja) warns once and its caller falls back to
+PyTorch; ``RGBGRASP_NO_CPP=1`` skips every kernel.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import sys
+import warnings
+from pathlib import Path
+from types import ModuleType
+
+import torch
+
+
+def cache_dir(source: Path) -> Path:
+    """Where a kernel is built: one folder per source, torch version and machine type
+    (``$RGBGRASP_EXTENSION_DIR``, else ``~/.cache/rgbgrasp/torch_extensions``)."""
+    root = os.environ.get("RGBGRASP_EXTENSION_DIR")
+    base = Path(root) if root else Path.home() / ".cache" / "rgbgrasp" / "torch_extensions"
+    key = hashlib.sha1(
+        source.read_bytes()
+        + torch.__version__.encode()
+        + platform.machine().encode()
+        + platform.processor().encode()
+    ).hexdigest()[:12]
+    path = base / f"{source.stem}_{key}"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def build_kernel(source: Path, what: str, fallback: str) -> ModuleType | None:
+    """Build (first call on a machine, about a minute) or load the extension of `source`;
+    None, with a warning naming `what` and `fallback`, if it cannot be built."""
+    if os.environ.get("RGBGRASP_NO_CPP"):
+        return None
+    name = f"rgbgrasp_{source.stem}"
+    try:
+        from torch.utils import cpp_extension
+
+        flags = ["-O3", "-fopenmp", "-ffast-math", "-fno-finite-math-only"]
+        if platform.machine() in ("x86_64", "AMD64"):
+            flags.append("-march=native")
+        build_dir = cache_dir(source)
+        if not any(build_dir.glob(f"{name}*.so")):
+            # The only long silence of a first run: say what it is, once per machine.
+            print(
+                f"rgbgrasp.nerf: building the C++ {what} in {build_dir} (once per machine, "
+                "about a minute)...",
+                file=sys.stderr,
+                flush=True,
+            )
+        return cpp_extension.load(
+            name=name,
+            sources=[str(source)],
+            extra_cflags=flags,
+            extra_ldflags=["-fopenmp"],
+            build_directory=str(build_dir),
+            verbose=False,
+        )
+    except Exception as exc:  # noqa: BLE001 - any build failure means: use the fallback
+        warnings.warn(
+            f"rgbgrasp.nerf: the C++ {what} could not be built "
+            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
+            f"falling back to {fallback}. Install a C++ compiler and ninja to get the fast path.",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return None
