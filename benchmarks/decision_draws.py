@@ -6,8 +6,10 @@ with trainer seed 0 and 0.69 with seed 1 on one machine, as far apart as any lev
 variant that trains its own fits is judged over several fits, not on one.
 
 Two variants are draws of one configuration when their specs (`variants.json`) differ only in
-`trainer.seed` and `fit_cache` among the reconstructor options (where a fit is stored changes
-nothing it decides); variants on the same fits are one draw (`same_fits`: they load them from
+`trainer.seed`, `fit_cache` and `mlp_backend` among the reconstructor options (where a fit is
+stored changes nothing it decides; the MLP backend computes the same function in another
+summation order, so its fits differ as another machine's do); variants on the same fits are one
+draw (`same_fits`: they load them from
 one fit cache, or each trained them with the same options on the same machine). A
 configuration with two draws or more gets rows pooled over them: per state, the successes over
 its draws (y) of the draws made (x); the rate sum y / sum x with the states as the independent
@@ -33,7 +35,7 @@ from rgbgrasp_env.protocol.statistics import (
     round_interval,
 )
 
-DRAW_OPTIONS = ("trainer.seed", "fit_cache")
+DRAW_OPTIONS = ("trainer.seed", "fit_cache", "mlp_backend")
 """Reconstructor options that make another draw of a configuration, not another one."""
 
 
@@ -259,7 +261,8 @@ def pooled_rows(
 
 NOTES = (
     "Variants that are draws of one configuration (their specs in `variants.json` differ only "
-    "in the reconstructor's `trainer.seed` and `fit_cache`; variants on the same fits count "
+    "in the reconstructor's `trainer.seed`, `fit_cache` and `mlp_backend`; variants on the "
+    "same fits count "
     "once), pooled (`benchmarks/decision_draws.py`): `fits` draws, `success_rate` = successes "
     "over all their decisions on the `states` every draw decided, its 95 % interval with the "
     "states as the units; `success_rate_per_fit` per draw, in the order of `draws`. "

@@ -37,7 +37,7 @@ import torch
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.depth_prior import load_depth_prior
 from rgbgrasp_agent.nerf import NerfTrainer, Views, preset
-from rgbgrasp_agent.nerf.encodings import load_kernel
+from rgbgrasp_agent.nerf.kernels import warm_kernels
 from rgbgrasp_agent.nerf.model import DEPTH_ESTIMATES
 from rgbgrasp_agent.nerf.views import Box
 from rgbgrasp_agent.reconstruction.nerf import (
@@ -226,9 +226,9 @@ def main() -> None:
     except ValueError as error:
         ap.error(f"--nerf: {error}")
     torch.set_num_threads(args.threads)
-    # Build or load the hash-grid kernel now: its one-time build (tens of seconds in a fresh
+    # Build or load the C++ kernels now: their one-time build (tens of seconds in a fresh
     # checkout) is no part of any fit and stayed inside the first scene's train_s before.
-    load_kernel()
+    warm_kernels()
     learned, prior_label = None, args.prior
     if args.prior == "learned":
         # Rows name the weights file, so figures made with different priors are told apart.

@@ -32,9 +32,21 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.results_file import RESULTS_DIR, write_results
+from rgbgrasp_env.protocol.statistics import paired_mean_difference, round4
 
 ROOT = Path(__file__).resolve().parent.parent
 
+
+SCENES_FILE = "reconstruction_speed_scenes.jsonl"
+
+WARM_KERNELS = """
+try:
+    from rgbgrasp_agent.nerf.kernels import warm_kernels
+except ImportError:  # code from before the fused MLPs: the hash grid's kernel only
+    from rgbgrasp_agent.nerf.encodings import load_kernel as warm_kernels
+warm_kernels()
+"""
+"""Builds a code's kernels in a process of their own, before any timed fit."""
 
 CELLS = (("pile", "diffuse"), ("pile", "mixed"), ("packed", "diffuse"), ("packed", "mixed"))
 
@@ -82,7 +94,19 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=1, help="seeded scenes per cell (4 cells)")
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--out", type=Path, default=RESULTS_DIR)
+    ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help=f"remake the tables from --out's {SCENES_FILE} (the run's command is kept)",
+    )
     args = ap.parse_args()
+    if args.report_only:
+        with open(args.out / SCENES_FILE) as f:
+            scenes = [json.loads(line) for line in f if line.strip()]
+        logged = json.loads((args.out / "reconstruction_speed.json").read_text())
+        reference = next((x["code"] for x in scenes if x["code"] != "working tree"), None)
+        report(scenes, reference, scenes[0]["steps"], args.out, command=logged["command"])
+        return
     codes = {"working tree": ROOT}
     worktree = None
     if args.reference:
@@ -96,8 +120,8 @@ def main() -> None:
     configs = [(label, threads) for threads in (1, 2) for label in codes]
     scenes: list[dict] = []
     try:
-        for code in codes.values():  # the C++ kernel's one-time build is not timed
-            warm = "from rgbgrasp_agent.nerf.encodings import load_kernel; load_kernel()"
+        for code in codes.values():  # the C++ kernels' one-time build is not timed
+            warm = WARM_KERNELS
             env = {**os.environ, "PYTHONPATH": str(code)}
             subprocess.run([sys.executable, "-c", warm], cwd=code, env=env, check=True)
         with tempfile.TemporaryDirectory() as tmp:
@@ -112,36 +136,75 @@ def main() -> None:
         if worktree is not None:
             subprocess.run(["git", "worktree", "remove", "--force", str(worktree)], cwd=ROOT)
             shutil.rmtree(worktree.parent, ignore_errors=True)
-    rows = []
-    for label, threads in configs:
-        mine = [x for x in scenes if x["code"] == label and x["threads"] == threads]
-        rows.append(
-            {
-                "code": label,
-                "threads": threads,
-                "scenes": len(mine),
-                "steps": args.steps,
-                "train_s": float(np.mean([x["train_s"] for x in mine])),
-                "depth_rmse_m": float(np.mean([x["depth_rmse_m"] for x in mine])),
-            }
-        )
-    base = {r["threads"]: r for r in rows if r["code"] == args.reference}
-    for r in rows:
-        ref = base.get(r["threads"])
-        if ref is not None:
-            r["train_s_vs_reference"] = r["train_s"] / ref["train_s"]
-            r["depth_rmse_vs_reference"] = r["depth_rmse_m"] / ref["depth_rmse_m"]
     args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "reconstruction_speed_scenes.jsonl", "w") as f:
+    with open(args.out / SCENES_FILE, "w") as f:
         for line in scenes:
             f.write(json.dumps(line) + "\n")
+    report(scenes, args.reference, args.steps, args.out)
+
+
+def _metres(value: float) -> float:
+    return round(value, 6)  # micrometres: a paired difference of a tenth of a millimetre shows
+
+
+def summary_rows(scenes: list[dict], reference: str | None, steps: int) -> list[dict]:
+    """Per code x threads: mean seconds and depth RMSE over the scenes, and against the
+    reference at the same thread count on the same scenes: both as ratios of the means, and the
+    depth RMSE as a paired difference (m) with its 95 % interval."""
+    configs = list(dict.fromkeys((x["code"], x["threads"]) for x in scenes))
+    configs.sort(key=lambda c: (c[1], c[0] != reference))
+
+    def by_scene(label: str, threads: int) -> dict[tuple, dict]:
+        return {
+            (x["scene"], x["materials"], x["seed"]): x
+            for x in scenes
+            if x["code"] == label and x["threads"] == threads
+        }
+
+    rows = []
+    for label, threads in configs:
+        mine = by_scene(label, threads)
+        row = {
+            "code": label,
+            "threads": threads,
+            "scenes": len(mine),
+            "steps": steps,
+            "train_s": round(float(np.mean([x["train_s"] for x in mine.values()])), 2),
+            "depth_rmse_m": _metres(float(np.mean([x["depth_rmse_m"] for x in mine.values()]))),
+        }
+        base = by_scene(reference, threads) if reference not in (None, label) else {}
+        shared = [k for k in mine if k in base]
+        if shared:
+            ref_s = np.mean([base[k]["train_s"] for k in shared])
+            ref_rmse = np.mean([base[k]["depth_rmse_m"] for k in shared])
+            diff, interval = paired_mean_difference(
+                [mine[k]["depth_rmse_m"] for k in shared], [base[k]["depth_rmse_m"] for k in shared]
+            )
+            row.update(
+                train_s_vs_reference=round4(
+                    float(np.mean([mine[k]["train_s"] for k in shared])) / ref_s
+                ),
+                depth_rmse_vs_reference=round4(
+                    float(np.mean([mine[k]["depth_rmse_m"] for k in shared])) / ref_rmse
+                ),
+                depth_rmse_diff_m=_metres(diff),
+                depth_rmse_diff_ci95=None if interval is None else [_metres(v) for v in interval],
+            )
+        rows.append(row)
+    return rows
+
+
+def report(scenes: list[dict], reference: str | None, steps: int, out: Path, command=None):
     path = write_results(
         "reconstruction_speed",
-        rows,
+        summary_rows(scenes, reference, steps),
         "NeRF reconstruction: seconds and depth RMSE at one and two threads",
-        args.out,
+        out,
         notes="train_s: mean over the scenes of the NerfTrainer's construction, add_views (with "
-        "the prior maps) and the steps; one line per scene in reconstruction_speed_scenes.jsonl.",
+        "the prior maps) and the steps; `depth_rmse_diff_m`: the code's minus the reference's "
+        "on the same scenes, with its 95 % interval (Student's t over the scenes); one line "
+        f"per scene in {SCENES_FILE}.",
+        command=command,
     )
     print(path.with_suffix(".md").read_text())
 

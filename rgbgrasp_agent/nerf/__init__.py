@@ -1,8 +1,9 @@
 """NeRF reconstruction of a tabletop clutter scene from wrist-camera RGB views (RGBGrasp).
 
-Roles by module: ``encodings`` (hash grid, C++ kernel) -> ``fields`` -> ``samplers`` /
-``renderers`` / ``losses`` -> ``model`` -> ``trainer`` (``fit``, ``NerfTrainer``), with configs and
-presets in ``config``. Point clouds and depth metrics are torch-free and shared by every method:
+Roles by module: ``encodings`` (hash grid, C++ kernel) -> ``fields`` (their MLPs through
+``fused_mlp``'s C++ kernel) -> ``samplers`` / ``renderers`` / ``losses`` -> ``model`` -> ``trainer``
+(``fit``, ``NerfTrainer``), with configs and presets in ``config`` and the kernels' one-time build
+in ``kernels``. Point clouds and depth metrics are torch-free and shared by every method:
 ``rgbgrasp_task.point_cloud`` and ``rgbgrasp_task.depth_metrics``.
 
     from rgbgrasp_agent.nerf import Views, fit
@@ -18,6 +19,7 @@ the median (``rgbgrasp_agent.reconstruction.NerfReconstruction``).
 from .config import PRESETS, LossConfig, NerfConfig, SamplerConfig, TrainerConfig, preset
 from .encodings import HashEncoding, HashGridConfig, load_kernel
 from .fields import FieldConfig, ProposalFieldConfig
+from .kernels import warm_kernels
 from .model import NerfModel
 from .trainer import DepthPrior, NerfTrainer, fit
 from .views import Box, Views
@@ -40,4 +42,5 @@ __all__ = [
     "fit",
     "load_kernel",
     "preset",
+    "warm_kernels",
 ]

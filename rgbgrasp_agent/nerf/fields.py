@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from .encodings import HashEncoding, HashGridConfig
-from .fused_mlp import MlpBackend, run_mlp
+from .fused_mlp import MlpBackend, check_backend, run_mlp
 from .views import Box
 
 
@@ -139,7 +139,7 @@ class NerfField(nn.Module):
         super().__init__()
         self.config = config
         self.box = box
-        self.mlp_backend = mlp_backend
+        self.mlp_backend = check_backend(mlp_backend)
         self.encoding = HashEncoding(config.grid, generator)
         self.density_mlp = mlp(
             self.encoding.output_dim, config.hidden_dim, 1, 1 + config.geo_feat_dim
@@ -195,7 +195,7 @@ class ProposalField(nn.Module):
         super().__init__()
         self.config = config
         self.box = box
-        self.mlp_backend = mlp_backend
+        self.mlp_backend = check_backend(mlp_backend)
         self.encoding = HashEncoding(config.grid, generator)
         self.mlp = mlp(self.encoding.output_dim, config.hidden_dim, 1, 1)
 

@@ -26,6 +26,13 @@ MlpBackend = Literal["auto", "cpp", "torch"]
 _SOURCE = Path(__file__).with_name("mlp.cpp")
 
 
+def check_backend(backend: str) -> MlpBackend:
+    """`backend` if it is one of ``auto``, ``cpp``, ``torch``; ValueError naming it otherwise."""
+    if backend not in ("auto", "cpp", "torch"):
+        raise ValueError(f"unknown mlp_backend {backend!r}; choose 'auto', 'cpp' or 'torch'")
+    return backend  # type: ignore[return-value]
+
+
 @functools.lru_cache(maxsize=1)
 def load_mlp_kernel() -> ModuleType | None:
     """Build (first call on a machine) or load the fused MLP kernel; None if it cannot be built."""

@@ -72,3 +72,13 @@ def build_kernel(source: Path, what: str, fallback: str) -> ModuleType | None:
             stacklevel=3,
         )
         return None
+
+
+def warm_kernels() -> None:
+    """Build or load every kernel now (the hash grid's and the MLPs'), so that no fit's time
+    includes a one-time build (about a minute each in a fresh checkout). Cheap once done."""
+    from .encodings import load_kernel
+    from .fused_mlp import load_mlp_kernel
+
+    load_kernel()
+    load_mlp_kernel()

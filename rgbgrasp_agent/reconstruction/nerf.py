@@ -411,10 +411,12 @@ class NerfReconstructor:
         **config_overrides: Any,
     ) -> None:
         from rgbgrasp_agent.nerf import preset
+        from rgbgrasp_agent.nerf.kernels import warm_kernels
         from rgbgrasp_agent.nerf.model import DEPTH_ESTIMATES
 
         if workspace is None:
             raise ValueError("NerfReconstructor needs the workspace its NeRF box is built around")
+        warm_kernels()  # a first build is no part of the first decision's reconstruct_s
         nerf_config = preset(config) if isinstance(config, str) else config
         # Dotted keys reach nested settings: NerfReconstructor(..., **{"trainer.steps": 200}).
         self.nerf_config = replace_nested(nerf_config, config_overrides)

@@ -157,6 +157,25 @@ def paired_proportion_difference(
     return pa - pb, mover_difference(pa, wilson_interval(pa, n), pb, wilson_interval(pb, n), phi)
 
 
+def paired_mean_difference(
+    a: Sequence[float], b: Sequence[float]
+) -> tuple[float | None, Interval | None]:
+    """mean(a - b) of paired measurements (item i of both on the same unit, e.g. two codes'
+    depth RMSE on one scene) and its 95 % Student-t interval. (None, None) without pairs, a
+    None interval below two."""
+    if len(a) != len(b):
+        raise ValueError(f"paired measurements differ in number: {len(a)} and {len(b)}")
+    d = [x - y for x, y in zip(a, b, strict=True)]
+    if not d:
+        return None, None
+    mean = sum(d) / len(d)
+    if len(d) < 2:
+        return mean, None
+    sd = (sum((x - mean) ** 2 for x in d) / (len(d) - 1)) ** 0.5
+    half = float(scipy.stats.t.ppf(0.975, len(d) - 1)) * sd / len(d) ** 0.5
+    return mean, (mean - half, mean + half)
+
+
 def round_interval(interval: Interval | None) -> list[float] | None:
     """An interval as a JSON pair rounded to 1e-4."""
     return None if interval is None else [round(interval[0], 4), round(interval[1], 4)]

@@ -13,6 +13,7 @@ from rgbgrasp_env.protocol.statistics import (
     mover_difference,
     outcomes,
     paired_comparisons,
+    paired_mean_difference,
     paired_proportion_difference,
     paired_ratio_difference,
     proportion_ci95,
@@ -143,6 +144,21 @@ def test_paired_proportion_difference_uses_the_pairs_correlation():
     assert paired_proportion_difference([], []) == (None, None)
     with pytest.raises(ValueError, match="differ in number"):
         paired_proportion_difference([1], [])
+
+
+def test_paired_mean_difference_is_a_t_interval_on_the_differences():
+    a, b = [7.0, 8.0, 9.5], [6.0, 8.5, 8.5]  # differences 1, -0.5, 1: mean 0.5, sd 0.866
+    diff, (lower, upper) = paired_mean_difference(a, b)
+    assert diff == pytest.approx(0.5)
+    half = 4.302653 * (0.75**0.5) / 3**0.5  # t(0.975, 2 dof) * sd / sqrt(n)
+    assert (lower, upper) == pytest.approx((0.5 - half, 0.5 + half), rel=1e-5)
+    # Pairs that move together give a narrow interval whatever the spread across units.
+    _, (lo, hi) = paired_mean_difference([1.0, 5.0, 9.0], [0.9, 4.9, 8.9])
+    assert hi - lo < 1e-6 and lo == pytest.approx(0.1)
+    assert paired_mean_difference([], []) == (None, None)
+    assert paired_mean_difference([2.0], [1.5]) == (0.5, None)
+    with pytest.raises(ValueError, match="differ in number"):
+        paired_mean_difference([1.0], [])
 
 
 def circular_rounds(degrees, recorded=True, method="instant-ngp"):

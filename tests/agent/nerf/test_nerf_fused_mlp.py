@@ -121,3 +121,8 @@ def test_cpp_backend_without_kernel_is_a_clear_error(monkeypatch):
     with pytest.raises(RuntimeError, match="could not be built"):
         run_mlp(mlp(3, 4, 1, 1), torch.randn(2, 3), "cpp")
     assert run_mlp(mlp(3, 4, 1, 1), torch.randn(2, 3), "auto").shape == (2, 1)
+
+
+def test_an_unknown_backend_is_named(workspace):
+    with pytest.raises(ValueError, match="unknown mlp_backend 'fast'"):
+        NerfField(FieldConfig(), Box.around(workspace), mlp_backend="fast")
