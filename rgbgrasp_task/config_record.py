@@ -46,13 +46,21 @@ def record_differences(
     """The dotted paths at which two records differ, each with both values:
     `["reconstructor.nerf_config.trainer.steps: 300 -> 200"]`. With an `added` list, the
     fields only `new` has (a setting added to the code since `old` was recorded) go there
-    instead, as `"path: value"`."""
+    instead, as `"path: value"`, unless the class names the setting in its
+    `settings_before_they_existed` with another value than `new`'s: a default that changed
+    what the code does is a difference."""
     if isinstance(old, Mapping) and isinstance(new, Mapping):
         differences = []
+        before_existed = settings_before_they_existed(new)
         for key in sorted(set(old) | set(new), key=str):
             where = f"{path}.{key}" if path else str(key)
             if key not in old:
-                if added is None:
+                if key in before_existed and _record(before_existed[key], 0, set()) != new[key]:
+                    differences.append(
+                        f"{where}: (absent: {_short(before_existed[key])} before the setting "
+                        f"existed) -> {_short(new[key])}"
+                    )
+                elif added is None:
                     differences.append(f"{where}: (absent) -> {_short(new[key])}")
                 else:
                     added.append(f"{where}: {_short(new[key])}")
@@ -64,6 +72,19 @@ def record_differences(
     if old == new:
         return []
     return [f"{path or '(record)'}: {_short(old)} -> {_short(new)}"]
+
+
+def settings_before_they_existed(record: Mapping) -> Mapping[str, Any]:
+    """The `settings_before_they_existed` of the (imported) class a record names: for settings
+    added to a class whose default does something else than the code did before, what it did
+    before (``{"mlp_backend": "torch"}``); {} for any other record."""
+    path = record.get("class")
+    if not isinstance(path, str):
+        return {}
+    module, _, name = path.rpartition(".")
+    cls = getattr(sys.modules.get(module), name, None)
+    found = getattr(cls, "settings_before_they_existed", None)
+    return found if isinstance(found, Mapping) else {}
 
 
 def class_path(value: Any) -> str:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, ClassVar, Literal
 
 from .encodings import HashGridConfig
 from .fields import BackgroundConfig, FieldConfig, ProposalFieldConfig
@@ -131,6 +131,10 @@ class TrainerConfig:
 @dataclass(frozen=True)
 class NerfConfig:
     """Everything a reconstruction needs besides the views, the box and the prior."""
+
+    settings_before_they_existed: ClassVar[dict[str, Any]] = {"mlp_backend": "torch"}
+    """What the code did before these settings existed, where their default does otherwise: a
+    run recorded before (`rgbgrasp_task.config_record`) is not resumed with the new default."""
 
     name: str = "rgbgrasp"
     """Preset name (for logs and result rows)."""

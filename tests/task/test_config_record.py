@@ -57,3 +57,24 @@ def test_weights_count_by_their_values_and_cycles_end():
 def test_differences_name_absent_keys():
     assert record_differences({"a": 1}, {"a": 1, "b": {"c": 2}}) == ['b: (absent) -> {"c": 2}']
     assert record_differences({"a": [1, 2]}, {"a": [1, 3]}) == ["a: [1, 2] -> [1, 3]"]
+
+
+def test_a_setting_whose_default_changed_what_the_code_did_is_a_difference():
+    """A record made before `NerfConfig.mlp_backend` existed (PyTorch's MLPs then) against the
+    default now (the fused kernel): a difference, not an added setting; the setting at what the
+    code did before is merely added."""
+    new = config_record(method_policy(Workspace(), method="rgbgrasp"))
+    old = json.loads(json.dumps(new))
+    del old["reconstructor"]["nerf_config"]["mlp_backend"]
+    added: list[str] = []
+    assert record_differences(old, new, added=added) == [
+        'reconstructor.nerf_config.mlp_backend: (absent: "torch" before the setting existed) '
+        '-> "auto"'
+    ]
+    as_before = config_record(
+        method_policy(
+            Workspace(), method="rgbgrasp", reconstructor_options={"mlp_backend": "torch"}
+        )
+    )
+    assert record_differences(old, as_before, added=added) == []
+    assert added == ['reconstructor.nerf_config.mlp_backend: "torch"']
