@@ -90,6 +90,22 @@ def step_seconds(config: str | NerfConfig, steps: int, views, prior) -> float:
     return float(np.median([log.seconds for log in trainer.train(steps)]))
 
 
+def interleaved_step_seconds(
+    configs: list[str | NerfConfig], steps: int, views, prior, turns: int = 4
+) -> list[float]:
+    """Median seconds of one training step of each config, the configs taking turns of
+    `steps` / `turns` steps each so that a slow spell of a shared machine falls on all alike."""
+    trainers = [NerfTrainer(c, Box.around(Workspace()), prior) for c in configs]
+    seconds: list[list[float]] = [[] for _ in configs]
+    for trainer in trainers:
+        trainer.add_views(views)
+        trainer.train(3)
+    for _ in range(turns):
+        for trainer, times in zip(trainers, seconds, strict=True):
+            times += [log.seconds for log in trainer.train(max(1, steps // turns))]
+    return [float(np.median(times)) for times in seconds]
+
+
 def _row(measure, setting, baseline, variant, unit, baseline_value, variant_value) -> dict:
     return {
         "measure": measure,
@@ -141,16 +157,18 @@ def main() -> None:
     views, prior = training_views()
     base = step_seconds("rgbgrasp", args.steps, views, prior)
     if load_mlp_kernel() is not None:
-        torch_mlps = preset("rgbgrasp", mlp_backend="torch")
+        torch_mlps, fused = interleaved_step_seconds(
+            [preset("rgbgrasp", mlp_backend="torch"), "rgbgrasp"], 2 * args.steps, views, prior
+        )
         rows.append(
             _row(
                 "training step",
-                "2048 rays",
+                "2048 rays, taking turns",
                 "rgbgrasp, pytorch MLPs",
                 "rgbgrasp (fused MLPs)",
                 "s",
-                step_seconds(torch_mlps, args.steps, views, prior),
-                base,
+                torch_mlps,
+                fused,
             )
         )
         print(rows[-1], flush=True)

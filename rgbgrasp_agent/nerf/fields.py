@@ -129,6 +129,8 @@ class ProposalFieldConfig:
 class NerfField(nn.Module):
     """Density from the encoded position, colour from density features and view direction."""
 
+    mlp_backend: MlpBackend = "torch"  # what a field pickled before the setting existed ran
+
     def __init__(
         self,
         config: FieldConfig,
@@ -184,6 +186,8 @@ class NerfField(nn.Module):
 
 class ProposalField(nn.Module):
     """Density-only field that proposes where along a ray the fine samples should go."""
+
+    mlp_backend: MlpBackend = "torch"  # as NerfField's
 
     def __init__(
         self,
