@@ -3,14 +3,18 @@
 // The NeRF's MLPs are 10 to 32 wide and see 30k-70k samples a step. PyTorch runs them as one
 // GEMM per layer with the activations of all samples in memory between layers, and MKL reaches a
 // small fraction of the CPU's peak on such skinny shapes. Here each thread takes blocks of
-// kBlock samples through every layer while they are in its L1 cache; the inner loops run over a
-// layer's outputs (forward, weight gradient) or inputs (input gradient), which the compiler
-// vectorises.
+// kBlock samples through every layer while they are in its L1 cache, in vectors of 8 floats
+// (GCC/Clang vector extensions: AVX with -march=native, narrower registers elsewhere) over a
+// layer's outputs (forward, weight gradient) or inputs (input gradient), with rows or inputs
+// taken a few at a time so that about eight accumulators are in flight. Layers narrower than a
+// vector (the density's and colour's outputs) are dot products over their inputs instead.
+// Widths are padded to whole vectors with zeros inside the kernel only. On the 2-core AMD EPYC
+// the NeRF's MLPs took 0.6-0.7 of PyTorch's time, forward and backward, at one thread.
 //
 // Layout: x (N, in) float32; weights[l] (out_l, in_l) and biases[l] (out_l) as nn.Linear holds
 // them; ReLU after every layer but the last. The forward pass returns the output and every hidden
 // layer's post-ReLU activations (N, out_l), which the backward pass reads (a hidden unit's ReLU
-// passed its gradient where its activation is > 0).
+// passed its gradient where its activation is not <= 0; NaN passes both ways, as in torch.relu).
 //
 // Determinism: the weight and bias gradients are summed per chunk of kChunk samples (fixed, not
 // per thread), then over the chunks in order, so the result is the same for any thread count.
