@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 from types import ModuleType
-from typing import Literal
+from typing import Literal, get_args
 
 import torch
 from torch import nn
@@ -28,7 +28,7 @@ _SOURCE = Path(__file__).with_name("mlp.cpp")
 
 def check_backend(backend: str) -> MlpBackend:
     """`backend` if it is one of ``auto``, ``cpp``, ``torch``; ValueError naming it otherwise."""
-    if backend not in ("auto", "cpp", "torch"):
+    if backend not in get_args(MlpBackend):
         raise ValueError(f"unknown mlp_backend {backend!r}; choose 'auto', 'cpp' or 'torch'")
     return backend  # type: ignore[return-value]
 
