@@ -184,7 +184,7 @@ class GraspingAgent:
     ) -> SceneEstimate:
         """The detector's view of `reconstruction`: its depth maps and cameras, and its cleaned
         cloud built on first access, and its obstacle points and other readings where it has
-        them."""
+        them, and its density where it is a field (`SceneEstimate.density`)."""
         obstacle_points = getattr(reconstruction, "obstacle_points", None)
         alternative_clouds = getattr(reconstruction, "alternative_clouds", None)
         alternatives = {} if alternative_clouds is None else alternative_clouds(self.workspace)
@@ -204,6 +204,7 @@ class GraspingAgent:
                 name: lambda cloud=cloud: PointCloud(cloud())
                 for name, cloud in alternatives.items()
             },
+            density=getattr(reconstruction, "density_per_m", None),
         )
 
     def decide(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:

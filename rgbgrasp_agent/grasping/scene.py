@@ -57,6 +57,11 @@ class SceneEstimate:
             (another depth per ray of the same NeRF: `NerfReconstructor(agreement_readouts=
             ...)`), each built on first access to `alternative(name).cloud`; a detector that
             wants the grasps the readings agree on asks for them (`grasping.agreement`).
+        density: `(N, 3) world points -> (N,)` optical density of the reconstruction there,
+            per metre (a ray through a length L of density d loses 1 - exp(-d L) of its light:
+            `NerfReconstruction.density_per_m`), or None where the reconstruction is no field
+            (a depth sensor, a point cloud). A detector reads it through `density` to check
+            the volume a hand sweeps against the field itself (`grasping.field_check`).
     """
 
     def __init__(
@@ -72,6 +77,7 @@ class SceneEstimate:
         rgb: np.ndarray | None = None,
         obstacles: Callable[[], PointCloud] | None = None,
         alternatives: Mapping[str, Callable[[], PointCloud]] | None = None,
+        density: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.cam2world_cv = np.asarray(cam2world_cv, dtype=float)
         self.intrinsic_cv = np.asarray(intrinsic_cv, dtype=float)
@@ -87,6 +93,7 @@ class SceneEstimate:
         self._obstacles: PointCloud | None = None
         self._alternative_factories = dict(alternatives or {})
         self._alternatives: dict[str, PointCloud] = {}
+        self._density = density
         self.cloud_seconds = 0.0
         """Seconds spent building the cloud and the obstacle cloud (0 while nobody asked)."""
 
@@ -116,13 +123,29 @@ class SceneEstimate:
         return self._obstacles
 
     @property
+    def has_density(self) -> bool:
+        """Whether the reconstruction gives its optical density at any point (`density`)."""
+        return self._density is not None
+
+    def density(self, points: np.ndarray) -> np.ndarray:
+        """(N,) optical density per metre of the reconstruction at (N, 3) world points
+        (metres); ValueError where the reconstruction gives none (`has_density`)."""
+        if self._density is None:
+            raise ValueError(
+                "this scene's reconstruction gives no density (a depth sensor or a point "
+                "cloud): only a field, such as the NeRF, does"
+            )
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        return np.asarray(self._density(points), dtype=float).reshape(len(points))
+
+    @property
     def alternative_names(self) -> tuple[str, ...]:
         """The names of the other readings of this reconstruction (`alternative`), in order."""
         return tuple(self._alternative_factories)
 
     def alternative(self, name: str) -> SceneEstimate:
         """This scene with the cloud of the reading `name` (one of `alternative_names`) in place
-        of its own: the same cameras, depth maps, workspace, hand and obstacle points. The
+        of its own: the same cameras, depth maps, workspace, hand, obstacle points and density. The
         seconds its cloud takes to build count in this scene's `cloud_seconds`."""
         if name not in self._alternative_factories:
             known = ", ".join(self.alternative_names) or "none"
@@ -150,6 +173,7 @@ class SceneEstimate:
             hand=self.hand,
             rgb=self.rgb,
             obstacles=None if self._obstacles_factory is None else obstacles,
+            density=self._density,
         )
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:

@@ -208,6 +208,23 @@ class NerfModel(nn.Module):
         }
 
     @torch.no_grad()
+    def density_per_m(self, points: np.ndarray, chunk: int = 65536) -> np.ndarray:
+        """(N,) optical density per metre at (N, 3) world points (metres): the field's density,
+        the solid table's below `Box.ground_z` included, converted from the box's normalised
+        unit, so that a ray through a length L of density d loses 1 - exp(-d L) of its light
+        as in rendering. 0 outside the box, where the field is not defined."""
+        x = torch.as_tensor(np.asarray(points, dtype=np.float32).reshape(-1, 3), device=self.device)
+        lo = torch.as_tensor(self.box.lower, dtype=x.dtype, device=x.device)
+        hi = torch.as_tensor(self.box.upper, dtype=x.dtype, device=x.device)
+        inside = ((x >= lo) & (x <= hi)).all(dim=-1)
+        density = torch.zeros(len(x), device=x.device)
+        field_density = self._with_table(self.field.density)
+        idx = inside.nonzero()[:, 0]
+        for c in idx.split(chunk):
+            density[c] = field_density(x[c])
+        return (density / self.box.scale).cpu().numpy().astype(np.float64)
+
+    @torch.no_grad()
     def render_image(
         self,
         cam2world_cv: np.ndarray,

@@ -184,6 +184,12 @@ class NerfReconstruction:
         raw = np.concatenate(points) if points else np.zeros((0, 3))
         return clean_point_cloud(raw, workspace, self.config)
 
+    def density_per_m(self, points: np.ndarray) -> np.ndarray:
+        """(N,) optical density per metre of this fit at (N, 3) world points, metres
+        (`NerfModel.density_per_m`): what a detector checks the hand's sweep against
+        (`SceneEstimate.density`)."""
+        return self.model.density_per_m(points)
+
     def point_cloud(self, workspace: WorkspaceLike) -> np.ndarray:
         cloud = clean_point_cloud(self.surface_points(), workspace, self.config)
         # Rounded to float32 as the clouds of the logged benchmark rounds were, so that the

@@ -147,6 +147,33 @@ def test_depth_reconstructions_give_the_detector_no_obstacle_cloud(obs):
     assert scene.obstacle_cloud is None
 
 
+def test_the_nerfs_density_per_metre_reaches_the_scene_and_depth_gives_none(obs):
+    rec = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3).reconstruct(obs)
+    model = rec.model
+    inside = np.array([[0.45, 0.0, 0.05], [0.35, 0.1, 0.2]])
+    below_table = np.array([[0.45, 0.0, -0.01]])
+    outside = np.array([[0.45, 0.0, 1.0], [2.0, 0.0, 0.05]])
+    with torch.no_grad():
+        field = model.field.density(torch.as_tensor(inside, dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(rec.density_per_m(inside), field / model.box.scale, rtol=1e-6)
+    assert rec.density_per_m(below_table)[0] >= model.config.solid_table_density / model.box.scale
+    np.testing.assert_array_equal(rec.density_per_m(outside), 0.0)
+
+    agent = GraspingAgent(NerfReconstructor(_tiny_config(), WORKSPACE, steps=3), None, WORKSPACE)
+    scene = agent.scene_estimate(rec, obs)
+    assert scene.has_density
+    np.testing.assert_array_equal(scene.density(inside), rec.density_per_m(inside))
+    assert scene.alternative_names == () and not scene.cloud_built
+
+    from rgbgrasp_agent.policy import make_agent
+
+    depth_agent = make_agent("gt-depth", WORKSPACE)
+    depth = {**obs, "gt_depth": np.full((4, 24, 32), 0.5, np.float32)}
+    assert not depth_agent.scene_estimate(
+        depth_agent.reconstructor.reconstruct(depth), obs
+    ).has_density
+
+
 def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, tmp_path):
     trained = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path)
     first = trained.reconstruct(obs)
