@@ -4,7 +4,9 @@ A study that changes only what is made of a reconstruction (the detector, the de
 field, obstacle points) does not need to train again: `NerfReconstructor(fit_cache=DIR)` stores
 each fit it trains in DIR and loads it, instead of training, when the same fit is asked for
 again. The key is a SHA-256 digest of the views (rgb, poses, intrinsics), the `NerfConfig` and
-the workspace, the steps, the prior's depth on the first view, and torch's version. It does not
+the workspace (a setting added since at what the code did before it left out, so older fits
+keep their keys: `config_key_text`), the steps, the prior's depth on the first view, and
+torch's version. It does not
 include the CPU or the thread count: the same inputs give slightly different models on
 different CPUs, and the cache returns whichever was trained first. (With the fused MLP kernel,
 `NerfConfig.mlp_backend`, the 12 env scenes of `reconstruction_speed` gave the same model at
@@ -14,6 +16,7 @@ tables).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import tempfile
@@ -36,8 +39,8 @@ def fit_key(
     steps: int | None,
     prior: Callable[[np.ndarray], np.ndarray] | None,
 ) -> str:
-    """The hex digest naming one fit: views, config (its repr), steps, the prior's depth on the
-    first view computed with one torch thread (None: no prior), torch's version."""
+    """The hex digest naming one fit: views, config (`config_key_text`), steps, the prior's
+    depth on the first view computed with one torch thread (None: no prior), torch's version."""
     import torch
 
     digest = hashlib.sha256()
@@ -45,7 +48,7 @@ def fit_key(
         a = np.ascontiguousarray(array)
         digest.update(f"{a.dtype}{a.shape}".encode())
         digest.update(a.tobytes())
-    digest.update(repr(config).encode())
+    digest.update(config_key_text(config).encode())
     digest.update(f"steps={steps} torch={torch.__version__} v={FIT_CACHE_VERSION}".encode())
     if prior is not None:
         # A network's reductions split by torch's thread count and their last bits follow:
@@ -58,6 +61,23 @@ def fit_key(
             torch.set_num_threads(threads)
         digest.update(np.ascontiguousarray(depth, np.float32).tobytes())
     return digest.hexdigest()
+
+
+def config_key_text(config: Any) -> str:
+    """The text of `config` a fit's key holds: its repr, without the settings its class names in
+    `settings_before_they_existed` (`rgbgrasp_task.config_record`) where they are at what the
+    code did before they existed. So a fit made before a setting was added keeps its key for a
+    config that asks for what it got (`NerfConfig(mlp_backend="torch")`), and the key of any
+    other value is another one."""
+    before = getattr(type(config), "settings_before_they_existed", None)
+    if not before or not dataclasses.is_dataclass(config):
+        return repr(config)
+    shown = [
+        f"{f.name}={getattr(config, f.name)!r}"
+        for f in dataclasses.fields(config)
+        if f.repr and not (f.name in before and getattr(config, f.name) == before[f.name])
+    ]
+    return f"{type(config).__qualname__}({', '.join(shown)})"
 
 
 class FitCache:
