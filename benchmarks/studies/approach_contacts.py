@@ -37,7 +37,6 @@ and `touch_remaining_median_m` (TCP to grasp, metres).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -48,12 +47,16 @@ import numpy as np
 
 from benchmarks.decision_benchmark import STATES_FILE
 from benchmarks.results_file import RESULTS_DIR, write_results
-from benchmarks.studies.grasp_disturbance import RECORDS_FILE, read_records, replay_key, run_config
+from benchmarks.studies.grasp_disturbance import (
+    RECORDS_FILE,
+    read_records,
+    replay_all,
+    run_config,
+)
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig
-from rgbgrasp_env.protocol import ProtocolConfig, RoundRunner, read_jsonl
 from rgbgrasp_env.protocol.decision_states import DecisionState, read_states, restore
 from rgbgrasp_env.protocol.diagnosis import diagnose_grasp, logged_grasp, true_surfaces
-from rgbgrasp_env.protocol.records import machine_description, rewrite_jsonl
+from rgbgrasp_env.protocol.records import machine_description
 from rgbgrasp_env.protocol.replay import compared, logged_action
 from rgbgrasp_env.protocol.statistics import proportion_ci95, round4, round_interval
 
@@ -163,37 +166,12 @@ def replay_record(env: Any, state: DecisionState, record: Mapping[str, Any]) -> 
     }
 
 
-def replay_all(
-    records: Sequence[dict], states: Mapping[str, DecisionState], config: ProtocolConfig, log: Path
-) -> list[dict]:
-    """Replay the records `log` does not hold yet, a line each as it finishes; every replay
-    line of `records` (old and new)."""
-    lines = read_jsonl(log)
-    log.parent.mkdir(parents=True, exist_ok=True)
-    rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
-    wanted = {replay_key(r) for r in records}
-    done = {replay_key(x): x for x in lines if replay_key(x) in wanted}
-    todo = [r for r in records if replay_key(r) not in done]
-    print(f"{log}: {len(done)} replays held, {len(todo)} to run", flush=True)
-    runner = RoundRunner(config)
-    try:
-        with open(log, "a") as f:
-            for count, record in enumerate(todo, 1):
-                state = states[record["state"]]
-                line = replay_record(runner.env(*state.cell), state, record)
-                f.write(json.dumps(line) + "\n")
-                f.flush()
-                done[replay_key(line)] = line
-                touch = line["touch"] or {}
-                print(
-                    f"[{count}/{len(todo)}] {line['variant']} {line['state']}: touched "
-                    f"{touch.get('object')} with {touch.get('hand_geom')}, target "
-                    f"{line['target']}, {line['wall_s']:.1f} s",
-                    flush=True,
-                )
-    finally:
-        runner.close()
-    return [done[replay_key(r)] for r in records]
+def progress_line(count: int, total: int, line: Mapping[str, Any]) -> str:
+    touch = line["touch"] or {}
+    return (
+        f"[{count}/{total}] {line['variant']} {line['state']}: touched {touch.get('object')} "
+        f"with {touch.get('hand_geom')}, target {line['target']}, {line['wall_s']:.1f} s"
+    )
 
 
 def on_pad(line: Mapping[str, Any]) -> bool:
@@ -284,7 +262,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         collisions = collisions[: args.limit]
     states = {s.id: s for s in read_states(args.states)}
     config = run_config(args.records, args.states)
-    lines = replay_all(collisions, states, config, args.out / REPLAYS_FILE)
+    log = args.out / REPLAYS_FILE
+    lines = replay_all(collisions, states, config, log, replay_record, progress_line)
     machines = "; ".join(sorted({x["machine"] for x in lines})) or None
     title = "Approach contacts: what the hand touches first when its approach fails"
     path = write_results(NAME, rows(lines), title, args.out, NOTES, machine=machines)

@@ -46,7 +46,7 @@ import argparse
 import hashlib
 import json
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -130,10 +130,16 @@ def progress_line(count: int, total: int, line: Mapping[str, Any]) -> str:
 
 
 def replay_all(
-    records: Sequence[dict], states: Mapping[str, DecisionState], config: ProtocolConfig, log: Path
+    records: Sequence[dict],
+    states: Mapping[str, DecisionState],
+    config: ProtocolConfig,
+    log: Path,
+    replay: Callable[[Any, DecisionState, Mapping[str, Any]], dict] = replay_record,
+    progress: Callable[[int, int, Mapping[str, Any]], str] = progress_line,
 ) -> list[dict]:
-    """Replay the records `log` does not hold yet, appending a line each as it finishes; every
-    replay line of `records` (old and new)."""
+    """Replay the records `log` does not hold yet (`replay(env, state, record)` gives a line
+    keyed as its record by `replay_key`), appending a line each as it finishes and printing
+    `progress(count, total, line)`; every replay line of `records` (old and new)."""
     lines = read_jsonl(log)
     log.parent.mkdir(parents=True, exist_ok=True)
     rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
@@ -147,11 +153,11 @@ def replay_all(
         with open(log, "a") as f:
             for count, record in enumerate(todo, 1):
                 state = states[record["state"]]
-                line = replay_record(runner.env(*state.cell), state, record)
+                line = replay(runner.env(*state.cell), state, record)
                 f.write(json.dumps(line) + "\n")
                 f.flush()
                 done[replay_key(line)] = line
-                print(progress_line(count, len(todo), line), flush=True)
+                print(progress(count, len(todo), line), flush=True)
     finally:
         runner.close()
     if todo:

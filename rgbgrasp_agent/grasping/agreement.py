@@ -73,17 +73,9 @@ class AgreeingDetector:
         min_points_between: int = 3,
         **base_options: Any,
     ) -> None:
-        if isinstance(base, str):
-            from rgbgrasp_agent.grasping.registry import make_detector
+        from rgbgrasp_agent.grasping.registry import base_detector
 
-            base = make_detector(base, **base_options)
-        elif base_options:
-            raise ValueError(
-                f"base_options {sorted(base_options)} are for a base given by name; "
-                f"{type(base).__name__} is already built"
-            )
-        if not callable(getattr(base, "detect", None)):
-            raise TypeError(f"base must be a grasp detector (with detect()), got {type(base)}")
+        base = base_detector(base, base_options, "AgreeingDetector")
         if not distance_m > 0.0:
             raise ValueError(f"distance_m must be > 0 metres, got {distance_m}")
         if not 0.0 < angle_deg <= 180.0:

@@ -113,17 +113,9 @@ class FieldCheckedDetector:
         table_layer_m: float = 0.001,
         **base_options: Any,
     ) -> None:
-        if isinstance(base, str):
-            from rgbgrasp_agent.grasping.registry import make_detector
+        from rgbgrasp_agent.grasping.registry import base_detector
 
-            base = make_detector(base, **base_options)
-        elif base_options:
-            raise ValueError(
-                f"base_options {sorted(base_options)} are for a base given by name; "
-                f"{type(base).__name__} is already built"
-            )
-        if not callable(getattr(base, "detect", None)):
-            raise TypeError(f"base must be a grasp detector (with detect()), got {type(base)}")
+        base = base_detector(base, base_options, "FieldCheckedDetector")
         if not 0.0 <= max_opacity <= 1.0:
             raise ValueError(f"max_opacity must lie in [0, 1], got {max_opacity}")
         if not (sweep_m >= 0.0 and table_layer_m >= 0.0):

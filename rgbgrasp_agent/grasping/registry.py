@@ -40,3 +40,23 @@ def make_detector(name: str, **kwargs: Any) -> GraspDetector:
     if not callable(getattr(detector, "detect", None)):
         raise TypeError(f"the factory of {name!r} returned {type(detector).__name__}, no detect()")
     return detector
+
+
+def base_detector(
+    base: str | GraspDetector, base_options: dict[str, Any], wrapper: str
+) -> GraspDetector:
+    """The base of a detector that wraps another (`wrapper`, its class name, for the errors):
+    `base` built with `base_options` where it is a name or entry point, else `base` itself,
+    which then takes no options; TypeError where it has no `detect`."""
+    if isinstance(base, str):
+        return make_detector(base, **base_options)
+    if base_options:
+        raise ValueError(
+            f"{wrapper}: base_options {sorted(base_options)} are for a base given by name; "
+            f"{type(base).__name__} is already built"
+        )
+    if not callable(getattr(base, "detect", None)):
+        raise TypeError(
+            f"{wrapper}: base must be a grasp detector (with detect()), got {type(base)}"
+        )
+    return base
