@@ -6,11 +6,14 @@ between the flank and the table behind, and the depth read off it (the median) f
 either: the object's outline in the cloud is eroded by a few millimetres, and a finger placed
 the clearance away from that outline slides down along the real flank. On the decision
 benchmark (`benchmarks/results/findings.md`) this is how most of the NeRF agent's approach
-collisions happen: the first touch is the target itself, at a fingertip's corner, while the
-true surface stays within the 3 mm the failure diagnosis tolerates. The field still holds
-density where the cloud lost the surface. This detector integrates it through the volume each
-finger sweeps on its way in, column by column along the approach, and keeps the grasps whose
-most opaque column stays below `max_opacity`.
+collisions happen (`benchmarks.studies.approach_contacts`): the first touch is the target
+itself, mostly on a finger's pad at its side edge, while the true surface stays within the 3 mm
+the failure diagnosis tolerates. The field may still hold density where the cloud lost the
+surface. This detector integrates it through the volume each finger sweeps on its way in,
+column by column along the approach, and keeps the grasps whose most opaque column stays at or
+below `max_opacity`. Measured on two draws' fits it did not pay (+0.01 pooled, not the
+default): it removes grasps that hit true geometry, not the grazes, whose flanks the field
+shows as faintly as the cloud does.
 
 Frames and units: world frame, metres; the hand's boxes are `rgbgrasp_task.hand_collision`'s,
 in the TCP frame (z the approach, y the closing axis).
@@ -18,6 +21,7 @@ in the TCP frame (z the approach, y the closing axis).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -30,7 +34,7 @@ from rgbgrasp_task.hand_collision import hand_boxes
 
 
 def finger_sweep_opacity(
-    density: Any,
+    density: Callable[[np.ndarray], np.ndarray],
     grasps: list[Grasp],
     hand: HandGeometry,
     *,

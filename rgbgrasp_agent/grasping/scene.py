@@ -145,8 +145,8 @@ class SceneEstimate:
 
     def alternative(self, name: str) -> SceneEstimate:
         """This scene with the cloud of the reading `name` (one of `alternative_names`) in place
-        of its own: the same cameras, depth maps, workspace, hand, obstacle points and density. The
-        seconds its cloud takes to build count in this scene's `cloud_seconds`."""
+        of its own: the same cameras, depth maps, workspace, hand, obstacle points and density.
+        The seconds its cloud takes to build count in this scene's `cloud_seconds`."""
         if name not in self._alternative_factories:
             known = ", ".join(self.alternative_names) or "none"
             raise KeyError(f"this scene has no reading {name!r} (it has: {known})")
