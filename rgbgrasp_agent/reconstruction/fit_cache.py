@@ -7,9 +7,10 @@ again. The key is a SHA-256 digest of the views (rgb, poses, intrinsics), the `N
 the workspace (a setting added since at what the code did before it left out, so older fits
 keep their keys: `config_key_text`), the steps, the prior's depth on the first view, and
 torch's version. It does not include the CPU or the thread count: the same inputs give
-slightly different models on different CPUs, and the cache returns whichever was trained first. (With the fused MLP kernel,
-`NerfConfig.mlp_backend`, the 12 env scenes of `reconstruction_speed` gave the same model at
-one and two threads; with PyTorch's layers 8 of 12 differed.) A model is some 15 MB (its hash
+slightly different models on different CPUs, and the cache returns whichever was trained first.
+(With the fused MLP kernel, `NerfConfig.mlp_backend`, the 12 env scenes of
+`reconstruction_speed` gave the same model at one and two threads; with PyTorch's layers 8 of
+12 differed.) A model is some 15 MB (its hash
 tables).
 """
 
