@@ -21,6 +21,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -161,19 +162,24 @@ class RobotController(ABC):
         """Current opening between the finger pads (m)."""
         return float(sum(self.data.qpos[a] for a in self._finger_qpos))
 
-    def hand_contacts(self) -> set[int]:
-        """Ids of the bodies (objects, table, ...) touching the hand or fingers."""
+    def hand_contact_pairs(self) -> list[tuple[Any, int, int]]:
+        """(contact, hand geom id, other body id) of every contact MuJoCo reports between the
+        hand or fingers and a body that is not the hand's, touching or only within a geom's
+        contact margin (`contact.dist` > 0, where MuJoCo already pushes)."""
         d, m = self.data, self.model
-        touching: set[int] = set()
+        pairs = []
         for c in d.contact[: d.ncon]:
-            if c.dist > 0:  # within the finger geoms' 1 mm contact margin but not touching
-                continue
-            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
             if b1 in self._hand_bodies and b2 not in self._hand_bodies:
-                touching.add(int(b2))
+                pairs.append((c, int(c.geom1), b2))
             elif b2 in self._hand_bodies and b1 not in self._hand_bodies:
-                touching.add(int(b1))
-        return touching
+                pairs.append((c, int(c.geom2), b1))
+        return pairs
+
+    def hand_contacts(self) -> set[int]:
+        """Ids of the bodies (objects, table, ...) touching the hand or fingers (not those only
+        within the finger geoms' 1 mm contact margin)."""
+        return {other for c, _, other in self.hand_contact_pairs() if c.dist <= 0}
 
     def finger_contacts(self) -> list[set[int]]:
         """For each finger, the ids of the bodies it touches."""

@@ -98,13 +98,8 @@ class ContactWatch:
     def _look(self, touching: set[int]) -> None:
         if self.touch is not None:
             return
-        hand = self.robot._hand_bodies
         m, d = self.model, self.data
-        for c in d.contact[: d.ncon]:
-            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
-            if (b1 in hand) == (b2 in hand):
-                continue
-            own, other = (c.geom1, b2) if b1 in hand else (c.geom2, b1)
+        for c, own, other in self.robot.hand_contact_pairs():
             found = {
                 "hand_geom": mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, own)
                 or mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[own])),

@@ -28,6 +28,7 @@ import numpy as np
 
 from rgbgrasp_agent.grasping.detector import GraspDetector
 from rgbgrasp_agent.grasping.nms import same_grasp
+from rgbgrasp_agent.grasping.registry import base_detector
 from rgbgrasp_agent.grasping.scene import SceneEstimate
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import HandGeometry
@@ -73,8 +74,6 @@ class AgreeingDetector:
         min_points_between: int = 3,
         **base_options: Any,
     ) -> None:
-        from rgbgrasp_agent.grasping.registry import base_detector
-
         base = base_detector(base, base_options, "AgreeingDetector")
         if not distance_m > 0.0:
             raise ValueError(f"distance_m must be > 0 metres, got {distance_m}")

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from rgbgrasp_agent.grasping.detector import GraspDetector
+from rgbgrasp_agent.grasping.registry import base_detector
 from rgbgrasp_agent.grasping.scene import SceneEstimate
 from rgbgrasp_task.grasp import Grasp
 from rgbgrasp_task.hand import HandGeometry
@@ -117,8 +118,6 @@ class FieldCheckedDetector:
         table_layer_m: float = 0.001,
         **base_options: Any,
     ) -> None:
-        from rgbgrasp_agent.grasping.registry import base_detector
-
         base = base_detector(base, base_options, "FieldCheckedDetector")
         if not 0.0 <= max_opacity <= 1.0:
             raise ValueError(f"max_opacity must lie in [0, 1], got {max_opacity}")
