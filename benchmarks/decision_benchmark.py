@@ -267,7 +267,7 @@ class DecisionWorker:
             self.runner.close()
 
 
-class _Log:
+class DecisionLog:
     """Appends each decision's line as it arrives; a bar and a printed line per decision."""
 
     def __init__(self, path: Path, total: int, done_before: int) -> None:
@@ -780,7 +780,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.max_decisions is not None:
         todo = todo[: args.max_decisions]
     print(f"{args.out}: {len(ours)} decisions held, {len(todo)} to make", flush=True)
-    log = _Log(args.out / "decisions.jsonl", len(todo), len(ours))
+    log = DecisionLog(args.out / "decisions.jsonl", len(todo), len(ours))
     try:
         run_tasks(DecisionWorker(config, states, args.threads), todo, log, workers=args.workers)
     finally:

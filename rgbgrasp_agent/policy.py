@@ -184,7 +184,8 @@ class GraspingAgent:
     ) -> SceneEstimate:
         """The detector's view of `reconstruction`: its depth maps and cameras, and its cleaned
         cloud built on first access, and its obstacle points and other readings where it has
-        them, and its density where it is a field (`SceneEstimate.density`)."""
+        them, and its density where it is a field (`SceneEstimate.density`); its surfaces are
+        true (`SceneEstimate.true_surfaces`) for the ground-truth oracle alone."""
         obstacle_points = getattr(reconstruction, "obstacle_points", None)
         alternative_clouds = getattr(reconstruction, "alternative_clouds", None)
         alternatives = {} if alternative_clouds is None else alternative_clouds(self.workspace)
@@ -205,6 +206,7 @@ class GraspingAgent:
                 for name, cloud in alternatives.items()
             },
             density=getattr(reconstruction, "density_per_m", None),
+            true_surfaces=self.uses_ground_truth,
         )
 
     def decide(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None = None) -> Plan:

@@ -62,6 +62,10 @@ class SceneEstimate:
             `NerfReconstruction.density_per_m`), or None where the reconstruction is no field
             (a depth sensor, a point cloud). A detector reads it through `density` to check
             the volume a hand sweeps against the field itself (`grasping.field_check`).
+        true_surfaces: the cloud and depth maps are the scene's true surfaces (the ground-truth
+            oracle, `gt-depth`), not an estimate of them; a detector may then trust
+            millimetres an estimate does not have (the antipodal detector's thin walls:
+            `AntipodalDetectorConfig.min_chord_estimated`).
     """
 
     def __init__(
@@ -78,6 +82,7 @@ class SceneEstimate:
         obstacles: Callable[[], PointCloud] | None = None,
         alternatives: Mapping[str, Callable[[], PointCloud]] | None = None,
         density: Callable[[np.ndarray], np.ndarray] | None = None,
+        true_surfaces: bool = False,
     ) -> None:
         self.cam2world_cv = np.asarray(cam2world_cv, dtype=float)
         self.intrinsic_cv = np.asarray(intrinsic_cv, dtype=float)
@@ -94,6 +99,8 @@ class SceneEstimate:
         self._alternative_factories = dict(alternatives or {})
         self._alternatives: dict[str, PointCloud] = {}
         self._density = density
+        self.true_surfaces = bool(true_surfaces)
+        """Whether the cloud is the scene's true surfaces (ground truth), not an estimate."""
         self.cloud_seconds = 0.0
         """Seconds spent building the cloud and the obstacle cloud (0 while nobody asked)."""
 
@@ -174,6 +181,7 @@ class SceneEstimate:
             rgb=self.rgb,
             obstacles=None if self._obstacles_factory is None else obstacles,
             density=self._density,
+            true_surfaces=self.true_surfaces,
         )
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:

@@ -53,13 +53,15 @@ def _obs(depth_m: float = 0.5) -> dict:
 
 
 class ListDetector:
-    """Returns fixed grasps and records the clouds it was given."""
+    """Returns fixed grasps and records the clouds it was given, and whether they were the true
+    surfaces."""
 
     def __init__(self, grasps):
-        self.grasps, self.clouds = list(grasps), []
+        self.grasps, self.clouds, self.true_surfaces = list(grasps), [], []
 
     def detect(self, scene, *, seed=None):
         self.clouds.append(scene.cloud.points)
+        self.true_surfaces.append(scene.true_surfaces)
         return list(self.grasps)
 
 
@@ -123,6 +125,7 @@ def test_info_reaches_only_the_ground_truth_oracle():
     obs = _obs()
     agent.act(obs, {"gt_depth": obs["sensor_depth"]})
     assert spy.seen_keys == [set(obs)]  # no gt_depth leaked in
+    assert agent.detector.true_surfaces == [False]  # an estimate, whatever it was made of
 
     oracle = GraspingAgent(GroundTruthDepthReconstructor(), ListDetector([]), WORKSPACE)
     assert oracle.uses_ground_truth
@@ -130,6 +133,7 @@ def test_info_reaches_only_the_ground_truth_oracle():
         oracle.act(obs)
     plan = oracle.decide(obs, {"gt_depth": obs["sensor_depth"]})
     assert plan.num_points > 100
+    assert oracle.detector.true_surfaces == [True]  # the detector may trust its millimetres
 
 
 def test_methods_by_name_and_the_missing_prior():

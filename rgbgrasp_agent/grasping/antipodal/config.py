@@ -79,7 +79,17 @@ class AntipodalDetectorConfig:
     palm_margin: float = 0.004
     """Material this close in front of the casing face counts as a collision."""
     min_chord: float = 0.004
-    """Thinnest object extent between the fingers worth grasping."""
+    """Thinnest run of the maps' cells between the fingers worth grasping."""
+    min_chord_estimated: float = 0.0
+    """On a cloud that estimates the surfaces (a NeRF's, a depth sensor's, a user's; every one
+    but the ground-truth oracle's, `SceneEstimate.true_surfaces`), the thinnest material
+    between the pads a returned grasp may close on, measured on the points after the widths
+    are tightened; 0 (the default): no floor beyond `min_chord`. Against wall pinches (a bowl's
+    or a cup's rim, 3-5 mm thick): on the decision benchmark's logged decisions, grasps that
+    closed on under 14 mm succeeded 0.43 of the time on NeRF clouds and 0.48 on fused sensor
+    depth, against 0.94 on true depth (`benchmarks/results/wall_pinches_by_chord.md`), but
+    forbidding them (0.014) did not pay: the grasps chosen instead on those states failed as
+    often (`benchmarks/results/wall_pinches.md`)."""
     min_depth: float = 0.01
     """Least reach of the fingertips past the first material between them: a pinch of a rim's
     top few millimetres slips."""

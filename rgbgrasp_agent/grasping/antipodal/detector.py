@@ -57,8 +57,8 @@ class AntipodalGraspDetector:
     def detect(self, scene: SceneEstimate, *, seed: int | None = None) -> list[Grasp]:
         """Grasps on the scene's cloud, best first (`GraspDetector.detect`); [] for an empty
         cloud. Reads `scene.cloud` (points, and normals and colours where given),
-        `scene.workspace`, `scene.hand` (unless the constructor pinned a hand) and
-        `scene.obstacle_cloud`."""
+        `scene.workspace`, `scene.hand` (unless the constructor pinned a hand),
+        `scene.obstacle_cloud` and `scene.true_surfaces`."""
         cloud = scene.cloud
         if len(cloud.points) == 0:
             return []
@@ -70,6 +70,7 @@ class AntipodalGraspDetector:
             seed=seed,
             hand=scene.hand,
             obstacles=None if scene.obstacle_cloud is None else scene.obstacle_cloud.points,
+            true_surfaces=scene.true_surfaces,
         )
 
     def detect_points(
@@ -82,6 +83,7 @@ class AntipodalGraspDetector:
         seed: int | None = None,
         hand: HandGeometry | None = None,
         obstacles: np.ndarray | None = None,
+        true_surfaces: bool = False,
     ) -> list[Grasp]:
         """Grasps on a world-frame cloud, best first; an empty list when nothing is graspable.
 
@@ -96,6 +98,9 @@ class AntipodalGraspDetector:
             obstacles: optional (K, 3) points the hand must clear (fingers on the way in, the
                 casing) but that are never contacts or the object between the fingers:
                 material the reconstruction is unsure of (`SceneEstimate.obstacle_cloud`).
+            true_surfaces: the cloud is the scene's true surfaces (ground truth), not an
+                estimate of them: `min_chord_estimated` (no grasp on an estimate closes on
+                less material) does not apply.
         """
         points, normals, _ = validate_point_cloud(points, normals, colors)
         if obstacles is not None and len(obstacles):
@@ -120,7 +125,10 @@ class AntipodalGraspDetector:
         )
         kept = suppress(found, cfg.nms_distance, cfg.nms_angle, cfg.top_k)
         counts["kept"] = len(kept)
-        refine_widths(kept, cloud.points, cloud.tree, hand, cfg.finger_clearance)
+        chords = refine_widths(kept, cloud.points, cloud.tree, hand, cfg.finger_clearance)
+        if not true_surfaces and cfg.min_chord_estimated > 0.0:
+            kept = kept.take(np.flatnonzero(chords >= cfg.min_chord_estimated))
+            counts["past_the_walls"] = len(kept)
         return [to_grasp(kept, i, cfg.hand_x_hint) for i in range(len(kept))]
 
     def hand_for(self, given: HandGeometry | None = None) -> HandGeometry:

@@ -74,14 +74,17 @@ def suppress(found: GraspFields, distance: float, angle_deg: float, top_k: int) 
 
 def refine_widths(
     found: GraspFields, points: np.ndarray, tree: cKDTree, hand: HandGeometry, clearance: float
-) -> None:
-    """Tighten the opening of the grasps to the object `points` between the pads, in place.
+) -> np.ndarray:
+    """Tighten the opening of the grasps to the object `points` between the pads, in place,
+    and return the (N,) chords (m) the grasps close on: the points' extent along the closing
+    axis, or the maps' run where fewer than two points lie between the pads.
 
     The maps' cells put each run's ends up to a cell's diagonal too far out; the points
     themselves say where the material ends. Only shrinking is allowed, and the fingers then
     lie inside the space the map checks cleared, so no check is invalidated. `clearance` is
     the free gap left on each side of the points.
     """
+    chords = found.width - 2.0 * found.clearance
     for i in range(len(found)):
         p, y, z = found.position[i], found.closing[i], found.approach[i]
         x = np.cross(y, z)
@@ -98,6 +101,8 @@ def refine_widths(
         lo, hi = local[between, 1].min(), local[between, 1].max()
         found.position[i] = p + 0.5 * (lo + hi) * y
         found.width[i] = min(hi - lo + 2.0 * clearance, found.width[i])
+        chords[i] = min(hi - lo, chords[i])
+    return chords
 
 
 def to_grasp(found: GraspFields, i: int, hand_x_hint: tuple[float, float, float]) -> Grasp:

@@ -169,6 +169,25 @@ def test_the_same_box_is_grasped_when_the_fingers_fit(detector, workspace):
         assert not in_collision(obstacles, g, table_z=0.0, sweep=0.10, margin=-0.001)
 
 
+def test_the_thin_wall_floor_applies_to_estimates_only(detector, workspace):
+    """A 4 mm plate standing on the table: by default the fingers pinch it straight across on
+    any cloud; with `min_chord_estimated` set, no grasp on an estimate closes on less than it,
+    while on the true surfaces the pinch stays."""
+    plate = Primitive("box", (0.004, 0.10, 0.05), tuple(CENTRE))
+    cloud = sample_scene([plate], 20000, np.random.default_rng(0))
+    pinch = detector.detect_points(cloud, workspace)
+    assert pinch and abs(pinch[0].closing[0]) > 0.99
+    assert pinch[0].width < 0.004 + 2 * detector.config.finger_clearance + 0.003
+    assert detector.detect_points(cloud, workspace, true_surfaces=True) == pinch
+    walls = AntipodalGraspDetector(min_chord_estimated=0.014)
+    estimate = walls.detect_points(cloud, workspace)
+    assert all(g.width >= 0.014 + 2 * walls.config.min_finger_clearance for g in estimate)
+    assert walls.detect_points(cloud, workspace, true_surfaces=True) == pinch
+    # Through a scene estimate, the scene says which it is.
+    assert walls.detect(_scene(cloud, workspace)) == estimate
+    assert walls.detect(_scene(cloud, workspace, true_surfaces=True)) == pinch
+
+
 def test_hand_below_the_table_is_rejected(detector, workspace):
     """A 2 cm tall puck: every grasp keeps the fingertips above the table."""
     puck = Primitive("cylinder", (0.025, 0.02), tuple(CENTRE))
@@ -311,9 +330,10 @@ def _scene(
     hand=PANDA_HAND,
     normals: np.ndarray | None = None,
     obstacles: np.ndarray | None = None,
+    true_surfaces: bool = False,
 ) -> SceneEstimate:
     """A scene estimate whose cloud is `points` and whose obstacle cloud is `obstacles` (no
-    views: the detector reads only the clouds)."""
+    views: the detector reads only the clouds), the true surfaces where `true_surfaces`."""
     return SceneEstimate(
         cam2world_cv=np.eye(4)[None],
         intrinsic_cv=np.eye(3),
@@ -323,6 +343,7 @@ def _scene(
         workspace=workspace,
         hand=hand,
         obstacles=None if obstacles is None else lambda: PointCloud(obstacles),
+        true_surfaces=true_surfaces,
     )
 
 
