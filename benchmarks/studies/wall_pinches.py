@@ -16,10 +16,11 @@ Two tables, from the decision benchmark's run directory (`--records`):
   one machine: `same_fit` counts the lines whose depth RMSE equals the logged one). Each line
   goes to `<--out>/wall_pinches_decisions.jsonl` as it finishes; a rerun decides only what is
   missing. Per draw: the pinch states, the logged successes there, the rule's, their paired
-  difference, and that difference spread over the draw's whole pool (`pool_difference`: the
-  other states keep their grasp, as `FULL_RUNS` measures). A draw that the decision benchmark
-  ran in full under the rule (`FULL_RUNS`) gets its row from that run instead: there
+  difference, and the difference over the draw's whole pool (`pool_difference`: the other
+  states keep their grasp, as `FULL_RUNS` measures). A draw that the decision benchmark ran in
+  full under the rule (`FULL_RUNS`) gets its row from that run instead: there
   `other_states_same_grasp` counts the states without a pinch whose grasp stayed the same.
+  Last, the draws pooled: each state's success averaged over the draws, the states as units.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from rgbgrasp_env.protocol.decision_states import read_states
 from rgbgrasp_env.protocol.executors import run_tasks
 from rgbgrasp_env.protocol.records import rewrite_jsonl
 from rgbgrasp_env.protocol.statistics import (
+    paired_mean_difference,
     paired_proportion_difference,
     proportion_ci95,
     round4,
@@ -131,11 +133,22 @@ def rule_spec(draw: str, specs: Mapping[str, Mapping[str, Any]]) -> PolicySpec:
     return PolicySpec(**{**specs[draw], "name": draw + RULE_SUFFIX, "options": options})
 
 
+def pool_outcomes(
+    logged: Mapping[str, Mapping[str, Any]], decided: Mapping[str, Mapping[str, Any]]
+) -> dict[str, tuple[bool, bool]]:
+    """Per state of the draw's pool: (the default succeeded, the rule succeeded); a state not
+    decided again under the rule keeps its logged outcome (its grasp stays: `FULL_RUNS`)."""
+    success = {s: line["outcome"] == "success" for s, line in logged.items()}
+    return {
+        s: (ok, decided[s]["outcome"] == "success" if s in decided else ok)
+        for s, ok in success.items()
+    }
+
+
 def draw_row(
     draw: str,
     logged: Mapping[str, Mapping[str, Any]],
     decided: Mapping[str, Mapping[str, Any]],
-    pool_size: int,
     full_run: bool,
 ) -> dict[str, Any]:
     """One draw: `logged` and `decided` map state ids to its default's and the rule's lines."""
@@ -143,9 +156,11 @@ def draw_row(
     before = [logged[s]["outcome"] == "success" for s in pinch]
     after = [decided[s]["outcome"] == "success" for s in pinch]
     diff, interval = paired_proportion_difference(after, before)
+    pool = pool_outcomes(logged, decided).values()
+    pool_diff, pool_interval = paired_proportion_difference(
+        [b for _, b in pool], [a for a, _ in pool]
+    )
     others = [s for s in logged if not pinches_wall(logged[s]) and s in decided]
-    others_after = sum(decided[s]["outcome"] == "success" for s in others)
-    others_before = sum(logged[s]["outcome"] == "success" for s in others)
     return {
         "draw": draw,
         "rule_variant": next(iter(decided.values()))["variant"] if decided else None,
@@ -163,9 +178,25 @@ def draw_row(
         )
         if full_run
         else None,
-        "pool_difference": round4(
-            (sum(after) - sum(before) + (others_after - others_before)) / pool_size
-        ),
+        "pool_states": len(logged),
+        "pool_difference": round4(pool_diff),
+        "pool_difference_ci95": round_interval(pool_interval),
+    }
+
+
+def pooled_row(draws: Mapping[str, dict[str, tuple[bool, bool]]]) -> dict[str, Any]:
+    """The draws together, on the states every draw decided: per state the rule's success rate
+    over the draws less the default's, the states as the units (Student-t, 95 %)."""
+    common = set.intersection(*(set(p) for p in draws.values()))
+    states = sorted(common)
+    before = [sum(draws[d][s][0] for d in draws) / len(draws) for s in states]
+    after = [sum(draws[d][s][1] for d in draws) / len(draws) for s in states]
+    diff, interval = paired_mean_difference(after, before)
+    return {
+        "draw": f"pooled over {len(draws)} draws",
+        "pool_states": len(states),
+        "pool_difference": round4(diff),
+        "pool_difference_ci95": round_interval(interval),
     }
 
 
@@ -213,13 +244,16 @@ def rows(
     by_variant: dict[str, dict[str, Mapping[str, Any]]] = {}
     for x in [*records, *decided]:
         by_variant.setdefault(x["variant"], {})[x["state"]] = x
-    out = []
+    out, pools = [], {}
     for draw in dict.fromkeys([*FULL_RUNS, *draws]):
         logged = by_variant.get(draw, {})
         full = FULL_RUNS.get(draw)
         rule = by_variant.get(full or draw + RULE_SUFFIX, {})
         if logged and rule:
-            out.append(draw_row(draw, logged, rule, len(logged), full is not None))
+            out.append(draw_row(draw, logged, rule, full is not None))
+            pools[draw] = pool_outcomes(logged, rule)
+    if len(pools) > 1:
+        out.append(pooled_row(pools))
     return out
 
 
@@ -229,7 +263,9 @@ NOTES = (
     "the default agent, the states where its logged grasp pinched a wall, decided again under "
     "the thin-wall rule (`min_chord_estimated`) on the draw's own fit (`same_fit`: depth "
     "RMSE as logged); `difference` is the rule's success rate less the logged one on those "
-    "states (paired, 95 %), `pool_difference` the same count over the draw's whole pool. "
+    "states (paired, 95 %), `pool_difference` the same over the draw's whole pool (a state "
+    "not decided again keeps its outcome); the pooled row averages each state's outcomes over "
+    "the draws (states as the units, Student-t). "
     "`benchmarks/studies/wall_pinches.py`."
 )
 

@@ -18,7 +18,12 @@ from benchmarks.studies.wall_pinches import (
     pinches_wall,
     rows,
 )
-from rgbgrasp_env.protocol.statistics import paired_proportion_difference, round4, round_interval
+from rgbgrasp_env.protocol.statistics import (
+    paired_mean_difference,
+    paired_proportion_difference,
+    round4,
+    round_interval,
+)
 
 
 def _line(variant: str, state: str, chord_mm: float | None, success: bool, **extra) -> dict:
@@ -76,8 +81,19 @@ def test_rows_compare_a_draw_on_its_pinch_states_and_over_its_pool():
     assert (row["default_successes"], row["rule_successes"]) == (1, 3)
     diff, interval = paired_proportion_difference([True] * 3, [False, True, False])
     assert row["difference"] == round4(diff) and row["difference_ci95"] == round_interval(interval)
-    assert row["pool_difference"] == round4(2 / 4)
+    assert row["pool_difference"] == round4(2 / 4) and row["pool_states"] == 4
     assert row["other_states"] is None
+    # A second draw that gained nothing: pooled, each state's success averaged over both.
+    other, other_rule = "rgbgrasp-seed-2", "rgbgrasp-seed-2" + RULE_SUFFIX
+    records += [_line(other, s, 6.0 if s == "a" else 30.0, True) for s in "abcd"]
+    decided.append(_line(other_rule, "a", 25.0, True))
+    *per_draw, pooled = rows(records, decided, [draw, other])
+    assert [r["draw"] for r in per_draw] == [draw, other]
+    assert per_draw[1]["pool_difference"] == 0.0
+    diff, interval = paired_mean_difference([1, 1, 1, 1], [0.5, 1, 0.5, 1])
+    assert (pooled["draw"], pooled["pool_states"]) == ("pooled over 2 draws", 4)
+    assert pooled["pool_difference"] == round4(diff) == 0.25
+    assert pooled["pool_difference_ci95"] == round_interval(interval)
 
 
 @pytest.mark.skipif(not RECORDS_FILE.is_file(), reason="no decision benchmark records")
