@@ -87,9 +87,11 @@ class AntipodalDetectorConfig:
     are tightened; 0 (the default): no floor beyond `min_chord`. Against wall pinches (a bowl's
     or a cup's rim, 3-5 mm thick): on the decision benchmark's logged decisions, grasps that
     closed on under 14 mm succeeded 0.43 of the time on NeRF clouds and 0.48 on fused sensor
-    depth, against 0.94 on true depth (`benchmarks/results/wall_pinches_by_chord.md`), but
-    forbidding them (0.014) did not pay: the grasps chosen instead on those states failed as
-    often (`benchmarks/results/wall_pinches.md`)."""
+    depth, against 0.94 on true depth (`benchmarks/results/wall_pinches_by_chord.md`).
+    Forbidding them (0.014) raised fused sensor depth's success from 0.74 to 0.81 on that
+    benchmark, and the NeRF's by 0.02 [0.00, 0.04] pooled over four fits, -0.02 to +0.07 from
+    fit to fit: the grasps chosen instead on those states fail about as often as the pinches
+    on some fits (`benchmarks/results/wall_pinches.md`)."""
     min_depth: float = 0.01
     """Least reach of the fingertips past the first material between them: a pinch of a rim's
     top few millimetres slips."""
