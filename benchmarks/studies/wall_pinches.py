@@ -150,15 +150,16 @@ def draw_row(
     logged: Mapping[str, Mapping[str, Any]],
     decided: Mapping[str, Mapping[str, Any]],
     full_run: bool,
+    pool: Mapping[str, tuple[bool, bool]],
 ) -> dict[str, Any]:
-    """One draw: `logged` and `decided` map state ids to its default's and the rule's lines."""
+    """One draw: `logged` and `decided` map state ids to its default's and the rule's lines,
+    `pool` is their `pool_outcomes`."""
     pinch = [s for s in logged if pinches_wall(logged[s]) and s in decided]
     before = [logged[s]["outcome"] == "success" for s in pinch]
     after = [decided[s]["outcome"] == "success" for s in pinch]
     diff, interval = paired_proportion_difference(after, before)
-    pool = pool_outcomes(logged, decided).values()
     pool_diff, pool_interval = paired_proportion_difference(
-        [b for _, b in pool], [a for a, _ in pool]
+        [b for _, b in pool.values()], [a for a, _ in pool.values()]
     )
     others = [s for s in logged if not pinches_wall(logged[s]) and s in decided]
     return {
@@ -250,8 +251,8 @@ def rows(
         full = FULL_RUNS.get(draw)
         rule = by_variant.get(full or draw + RULE_SUFFIX, {})
         if logged and rule:
-            out.append(draw_row(draw, logged, rule, full is not None))
             pools[draw] = pool_outcomes(logged, rule)
+            out.append(draw_row(draw, logged, rule, full is not None, pools[draw]))
     if len(pools) > 1:
         out.append(pooled_row(pools))
     return out
