@@ -77,7 +77,7 @@ from rgbgrasp_env.protocol.decision_states import (
 )
 from rgbgrasp_env.protocol.diagnosis import KINDS
 from rgbgrasp_env.protocol.executors import run_tasks, share_cores
-from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, rewrite_jsonl
+from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, reopen_jsonl
 from rgbgrasp_env.protocol.run_dir import (
     AnotherConfigError,
     check_policy_records,
@@ -181,7 +181,7 @@ def open_run_dir(
             )
         variants[spec.name] = new
     log = run_dir / "decisions.jsonl"
-    lines = read_jsonl(log)
+    lines = reopen_jsonl(log)
     records = policy_records(specs, config.fingers)
     try:
         warnings = check_policy_records(run_dir, records, {x["variant"] for x in lines})
@@ -190,7 +190,6 @@ def open_run_dir(
     for warning in warnings:
         print(warning, file=sys.stderr, flush=True)
     variants_path.write_text(json.dumps(variants, indent=2) + "\n")
-    rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
     return lines
 
 

@@ -22,6 +22,4 @@ def tiny_config(methods: Sequence[str], **fields: Any) -> ProtocolConfig:
         "num_objects": 3,
         **TINY_OBSERVATION,
     }
-    return ProtocolConfig(
-        policies=tuple(method_spec(m) for m in methods), **{**defaults, **fields}
-    )
+    return ProtocolConfig(policies=tuple(method_spec(m) for m in methods), **{**defaults, **fields})

@@ -55,7 +55,7 @@ from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import ProtocolConfig, RoundRunner, read_jsonl
 from rgbgrasp_env.protocol.config import config_from_json
 from rgbgrasp_env.protocol.decision_states import DecisionState, read_states, restore
-from rgbgrasp_env.protocol.records import machine_description, moved_objects_line, rewrite_jsonl
+from rgbgrasp_env.protocol.records import machine_description, moved_objects_line, reopen_jsonl
 from rgbgrasp_env.protocol.replay import compared, logged_action
 from rgbgrasp_env.protocol.statistics import proportion_ci95, round4, round_interval
 
@@ -140,9 +140,7 @@ def replay_all(
     """Replay the records `log` does not hold yet (`replay(env, state, record)` gives a line
     keyed as its record by `replay_key`), appending a line each as it finishes and printing
     `progress(count, total, line)`; every replay line of `records` (old and new)."""
-    lines = read_jsonl(log)
-    log.parent.mkdir(parents=True, exist_ok=True)
-    rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
+    lines = reopen_jsonl(log)
     wanted = {replay_key(r) for r in records}
     done = {replay_key(x): x for x in lines if replay_key(x) in wanted}
     todo = [r for r in records if replay_key(r) not in done]

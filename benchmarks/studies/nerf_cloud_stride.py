@@ -48,8 +48,7 @@ from rgbgrasp_env.protocol.diagnosis import KINDS, diagnose_grasp, true_surfaces
 from rgbgrasp_env.protocol.records import (
     load_runs,
     machine_description,
-    read_jsonl,
-    rewrite_jsonl,
+    reopen_jsonl,
     round_key,
 )
 from rgbgrasp_env.protocol.replay import replay_to
@@ -270,8 +269,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             chosen[(scene, materials, index)] = by_round[cell + (index,)]
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "observations.jsonl"
-    logged = read_jsonl(log)
-    rewrite_jsonl(log, logged)  # drop a line torn by a crash before appending after it
+    logged = reopen_jsonl(log)
     ours = [
         x
         for x in logged

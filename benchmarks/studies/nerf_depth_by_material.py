@@ -48,7 +48,7 @@ from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import PolicySpec, RoundRunner, read_jsonl
 from rgbgrasp_env.protocol.decision_states import DecisionState, read_states, restore
 from rgbgrasp_env.protocol.executors import share_cores
-from rgbgrasp_env.protocol.records import machine_description, rewrite_jsonl
+from rgbgrasp_env.protocol.records import machine_description, reopen_jsonl
 from rgbgrasp_env.protocol.statistics import round4
 from rgbgrasp_task.frames import backproject
 
@@ -249,8 +249,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         raise SystemExit(f"no state of {args.states_file} is in {args.cells}")
     log = args.out / STATES_LOG
     args.out.mkdir(parents=True, exist_ok=True)
-    lines = read_jsonl(log)
-    rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
+    lines = reopen_jsonl(log)
     done = {(x["variant"], x["state"]) for x in lines}
     todo = [(v, s) for v in args.variants for s in chosen if (v, s.id) not in done]
     print(f"{log}: {len(done)} held, {len(todo)} to measure", flush=True)

@@ -45,7 +45,7 @@ from rgbgrasp_agent.grasping.antipodal import AntipodalDetectorConfig
 from rgbgrasp_env.protocol import PolicySpec, read_jsonl
 from rgbgrasp_env.protocol.decision_states import read_states
 from rgbgrasp_env.protocol.executors import run_tasks
-from rgbgrasp_env.protocol.records import rewrite_jsonl
+from rgbgrasp_env.protocol.records import reopen_jsonl
 from rgbgrasp_env.protocol.statistics import (
     paired_mean_difference,
     paired_proportion_difference,
@@ -215,9 +215,7 @@ def decide_pinch_states(
     line of `log` after."""
     specs = read_variant_specs(records_path.parent)
     rules = {draw: rule_spec(draw, specs) for draw in draws}
-    lines = read_jsonl(log)
-    log.parent.mkdir(parents=True, exist_ok=True)
-    rewrite_jsonl(log, lines)  # drop a line torn by a crash before appending after it
+    lines = reopen_jsonl(log)
     held = {(x["variant"], x["state"]) for x in lines}
     todo = [
         (rules[x["variant"]].name, x["state"])

@@ -42,7 +42,7 @@ from rgbgrasp_env.protocol.records import (
     RoundKey,
     load_runs,
     read_jsonl,
-    rewrite_jsonl,
+    reopen_jsonl,
     round_key,
 )
 from rgbgrasp_env.protocol.replay import replay_round
@@ -255,8 +255,7 @@ def diagnose_runs(
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "grasp_diagnoses.jsonl"
     chosen = rounds_to_diagnose(run_dirs, methods, common_scenes)
-    diagnosed = read_jsonl(path)
-    rewrite_jsonl(path, diagnosed)  # drops a line a crash tore, before anything is appended
+    diagnosed = reopen_jsonl(path)
     done = {round_key(line) for line in diagnosed}
     todo = [(str(d), key, lines) for d, key, lines in chosen if key not in done]
     print(f"{len(chosen)} rounds to diagnose, {len(chosen) - len(todo)} already in {path}")

@@ -163,6 +163,17 @@ def rewrite_jsonl(path: Path, records: Iterable[dict]) -> None:
     os.replace(tmp, path)
 
 
+def reopen_jsonl(path: Path) -> list[dict]:
+    """The complete lines of a JSON-lines log about to be appended to. The file is rewritten
+    without any line a crash tore, so the next append starts a line of its own; its folder is
+    made if missing."""
+    path = Path(path)
+    lines = read_jsonl(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rewrite_jsonl(path, lines)
+    return lines
+
+
 def load_runs(run_dirs: Iterable[Path]) -> tuple[list[dict], list[dict]]:
     """(round lines, attempt lines) of the committed rounds of `run_dirs`, each round once (the
     first directory that has it wins); an attempt counts only if its round line was written."""
