@@ -65,7 +65,10 @@ the test objects' walls are 3-5 mm thick (more where a bowl's flares), their thi
 parts (a bottle's neck, a compound's bar) close on 19 mm and more."""
 RULE_SUFFIX = f"-walls-{RULE_MIN_CHORD_M * 1000:g}mm"
 """A draw's variant under the rule is named `<draw><RULE_SUFFIX>`."""
-FULL_RUNS = {"rgbgrasp-fused-mlp": "rgbgrasp-fused" + RULE_SUFFIX}
+FULL_RUNS = {
+    "rgbgrasp-fused-mlp": "rgbgrasp-fused" + RULE_SUFFIX,
+    "rgbgrasp-fused-seed-3": "rgbgrasp-fused-seed-3" + RULE_SUFFIX,
+}
 """Draws the decision benchmark ran on every state under the rule: draw -> its rule variant."""
 GROUPS = {
     "rgbgrasp (5 draws of the default)": DEFAULT_DRAWS,
