@@ -81,6 +81,7 @@ from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, reope
 from rgbgrasp_env.protocol.run_dir import (
     AnotherConfigError,
     check_policy_records,
+    policy_record_changes,
     policy_records,
     session_record,
 )
@@ -100,10 +101,13 @@ SOURCE_RUNS = ("benchmarks/results/runs/approach_rgbd", "benchmarks/results/runs
 """The committed logged rounds the pool is built from (relative to the repository root)."""
 SOURCE_METHODS = ("gt-depth", "rgbd-fused", "rgbgrasp")
 DEFAULT_METHODS = ("gt-depth", "rgbd-fused", "rgbgrasp")
-REFERENCES = ("gt-depth", "rgbd-fused")
-"""The variants every other one is compared with, state by state."""
-CHOSEN = "rgbgrasp"
-"""The agent's default configuration: the variant its row marks as `chosen`."""
+REFERENCES = ("gt-depth", "rgbd-fused", "rgbd-fused-walls-14mm")
+"""The variants every other one is compared with, state by state: the ceiling, and fused
+sensor depth as logged before the thin-wall floor (`AntipodalDetectorConfig.
+min_chord_estimated`) was its default and as it is built since."""
+CHOSEN = "rgbgrasp-fused-walls-14mm"
+"""The agent's default configuration: the variant its row marks as `chosen` (trainer seed 0,
+the fused MLP kernel, the thin-wall floor)."""
 OBSERVATION_FLAGS = ("num_views", "image_size", "robot", "rmse_stride")
 """`ProtocolConfig` fields that are options here: how a state is observed and measured."""
 RESULTS_NAME = "decision_benchmark"
@@ -674,6 +678,15 @@ def verify(args: argparse.Namespace, states: Sequence[DecisionState]) -> None:
         load_run_config(args.out),
         policies=tuple(PolicySpec(**specs[name]) for name in args.verify),
     )
+    for name, differences in policy_record_changes(
+        args.out, policy_records(config.policies, config.fingers)
+    ).items():
+        shown = "; ".join(differences[:8]) + (" ..." if len(differences) > 8 else "")
+        print(
+            f"{name} is built otherwise than when it was logged ({shown}): a decision that "
+            "differs below may be that change",
+            flush=True,
+        )
     made: dict[tuple[str, str], dict] = {}
     collector = _Collector(made, len(todo))
     run_tasks(DecisionWorker(config, states, args.threads), todo, collector, workers=args.workers)

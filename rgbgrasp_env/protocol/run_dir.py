@@ -96,6 +96,23 @@ def policy_records(specs: Iterable[PolicySpec], fingers: str) -> dict[str, dict]
     return records
 
 
+def policy_record_changes(run_dir: Path, records: Mapping[str, dict]) -> dict[str, list[str]]:
+    """What differs (`record_differences`) for each policy of `records` (`policy_records`)
+    that `run_dir`'s `POLICY_RECORDS_FILE` holds a record of and that is built otherwise now (a
+    changed default, other weights); a setting added since, with the behaviour the code had
+    before it, is no difference. Reads only."""
+    path = Path(run_dir) / POLICY_RECORDS_FILE
+    stored = json.loads(path.read_text()) if path.exists() else {}
+    changes = {}
+    for name, entry in records.items():
+        old = stored.get(name)
+        if old is not None and old["sha256"] != entry["sha256"]:
+            differences = record_differences(old["record"], entry["record"], added=[])
+            if differences:
+                changes[name] = differences
+    return changes
+
+
 def check_policy_records(
     run_dir: Path, records: Mapping[str, dict], held: Iterable[str] = ()
 ) -> list[str]:

@@ -262,6 +262,15 @@ def test_verify_makes_logged_decisions_again_and_names_a_difference(states_file,
     printed = capsys.readouterr().out
     assert f"gt-depth {lines[0]['state']}: width" in printed
     assert "1 of 2 decisions made again as logged" in printed
+    assert "built otherwise" not in printed
+    records = json.loads((out / "policies.json").read_text())
+    records["gt-depth"]["record"]["select"] = "another:rule"  # as a changed default would
+    records["gt-depth"]["sha256"] = "0" * 64
+    (out / "policies.json").write_text(json.dumps(records))
+    with pytest.raises(SystemExit):
+        main([*common, "--verify", "gt-depth"])
+    printed = capsys.readouterr().out
+    assert "gt-depth is built otherwise than when it was logged (select:" in printed
     with pytest.raises(SystemExit, match="no variant"):
         main([*common, "--verify", "rgbgrasp"])
 

@@ -26,10 +26,9 @@ How it works, in the world frame (metres); the module doing each step in bracket
 6. Score antipodality, support (how much of the pads' length the material between them fills),
    and approach (straight down is best), suppress near-duplicates, keep the best `top_k`, and
    tighten their widths to the points between the pads, the maps' cells overstate them
-   (`grasps`). With `min_chord_estimated` set (off by default), drop on a cloud that
-   estimates the surfaces the grasps that close on less material: a wall's pinch needs
-   millimetres that only the true surfaces have (`SceneEstimate.true_surfaces`). `detector`
-   runs these steps in order.
+   (`grasps`). On a cloud that estimates the surfaces, drop the grasps that close on less
+   material than `min_chord_estimated` (14 mm): a wall's pinch needs millimetres that only the
+   true surfaces have (`SceneEstimate.true_surfaces`). `detector` runs these steps in order.
 
 Because a front-depth map stores the first material along the approach, the finger and casing
 checks cover the whole straight-line path in, not only the final pose. Obstacle points

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 from rgbgrasp_task.hand import HandGeometry
 
@@ -10,6 +11,10 @@ from rgbgrasp_task.hand import HandGeometry
 @dataclass(frozen=True)
 class AntipodalDetectorConfig:
     """Settings of `AntipodalGraspDetector`. Lengths in metres, angles in degrees."""
+
+    settings_before_they_existed: ClassVar[dict[str, Any]] = {"min_chord_estimated": 0.0}
+    """What the code did before these settings existed, where their default does otherwise: a
+    run recorded before (`rgbgrasp_task.config_record`) is not resumed with the new default."""
 
     hand: HandGeometry | None = None
     """The hand whose grasps are detected and checked for collision. None: the scene's hand
@@ -80,18 +85,18 @@ class AntipodalDetectorConfig:
     """Material this close in front of the casing face counts as a collision."""
     min_chord: float = 0.004
     """Thinnest run of the maps' cells between the fingers worth grasping."""
-    min_chord_estimated: float = 0.0
+    min_chord_estimated: float = 0.014
     """On a cloud that estimates the surfaces (a NeRF's, a depth sensor's, a user's; every one
     but the ground-truth oracle's, `SceneEstimate.true_surfaces`), the thinnest material
     between the pads a returned grasp may close on, measured on the points after the widths
-    are tightened; 0 (the default): no floor beyond `min_chord`. Against wall pinches (a bowl's
-    or a cup's rim, 3-5 mm thick): on the decision benchmark's logged decisions, grasps that
-    closed on under 14 mm succeeded 0.43 of the time on NeRF clouds and 0.48 on fused sensor
-    depth, against 0.94 on true depth (`benchmarks/results/wall_pinches_by_chord.md`).
-    Forbidding them (0.014) raised fused sensor depth's success from 0.74 to 0.81 on that
-    benchmark, and the NeRF's by 0.02 [0.00, 0.04] pooled over four fits, -0.02 to +0.07 from
-    fit to fit: the grasps chosen instead on those states fail about as often as the pinches
-    on some fits (`benchmarks/results/wall_pinches.md`)."""
+    are tightened; 0: no floor beyond `min_chord` (the default until 2026-12-23). Against wall
+    pinches (a bowl's or a cup's rim, 3-5 mm thick): on the decision benchmark's logged
+    decisions, grasps that closed on under 14 mm succeeded 0.43 of the time on NeRF clouds and
+    0.48 on fused sensor depth, against 0.94 on true depth
+    (`benchmarks/results/wall_pinches_by_chord.md`). Forbidding them raised fused sensor
+    depth's success from 0.74 to 0.81 on that benchmark, and the NeRF's by 0.03 [0.01, 0.05]
+    pooled over five fits, -0.02 to +0.07 from fit to fit (`benchmarks/results/
+    wall_pinches.md`; on a fresh fit decided in full under both, 0.78 -> 0.85)."""
     min_depth: float = 0.01
     """Least reach of the fingertips past the first material between them: a pinch of a rim's
     top few millimetres slips."""

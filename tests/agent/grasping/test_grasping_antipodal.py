@@ -170,22 +170,23 @@ def test_the_same_box_is_grasped_when_the_fingers_fit(detector, workspace):
 
 
 def test_the_thin_wall_floor_applies_to_estimates_only(detector, workspace):
-    """A 4 mm plate standing on the table: by default the fingers pinch it straight across on
-    any cloud; with `min_chord_estimated` set, no grasp on an estimate closes on less than it,
-    while on the true surfaces the pinch stays."""
+    """A 4 mm plate standing on the table: without the floor the fingers pinch it straight
+    across on any cloud; by default (`min_chord_estimated`, 14 mm) no grasp on an estimate
+    closes on less, while on the true surfaces the pinch stays."""
     plate = Primitive("box", (0.004, 0.10, 0.05), tuple(CENTRE))
     cloud = sample_scene([plate], 20000, np.random.default_rng(0))
-    pinch = detector.detect_points(cloud, workspace)
+    unfloored = AntipodalGraspDetector(min_chord_estimated=0.0)
+    pinch = unfloored.detect_points(cloud, workspace)
     assert pinch and abs(pinch[0].closing[0]) > 0.99
-    assert pinch[0].width < 0.004 + 2 * detector.config.finger_clearance + 0.003
+    assert pinch[0].width < 0.004 + 2 * unfloored.config.finger_clearance + 0.003
+    assert unfloored.detect_points(cloud, workspace, true_surfaces=True) == pinch
+    assert detector.config.min_chord_estimated == 0.014
+    estimate = detector.detect_points(cloud, workspace)
+    assert all(g.width >= 0.014 + 2 * detector.config.min_finger_clearance for g in estimate)
     assert detector.detect_points(cloud, workspace, true_surfaces=True) == pinch
-    walls = AntipodalGraspDetector(min_chord_estimated=0.014)
-    estimate = walls.detect_points(cloud, workspace)
-    assert all(g.width >= 0.014 + 2 * walls.config.min_finger_clearance for g in estimate)
-    assert walls.detect_points(cloud, workspace, true_surfaces=True) == pinch
     # Through a scene estimate, the scene says which it is.
-    assert walls.detect(_scene(cloud, workspace)) == estimate
-    assert walls.detect(_scene(cloud, workspace, true_surfaces=True)) == pinch
+    assert detector.detect(_scene(cloud, workspace)) == estimate
+    assert detector.detect(_scene(cloud, workspace, true_surfaces=True)) == pinch
 
 
 def test_hand_below_the_table_is_rejected(detector, workspace):
@@ -311,9 +312,12 @@ def test_fingers_never_enter_space_the_cloud_never_saw(workspace):
         # show nothing. (Tilted, a finger's column meets the far wall's inside, which is seen.)
         return [g for g in grasps if g.width < 0.03 and g.approach[2] < -0.98]
 
-    blind = make_detector("antipodal", unseen_blocks_fingers=False).detect_points(cloud, workspace)
-    assert wall_pinches(blind)  # control: with unseen space taken as free, they are proposed
-    careful = make_detector("antipodal").detect_points(cloud, workspace)
+    # 6 mm walls are thinner than the floor on estimated clouds: off, so that it is the unseen
+    # columns alone that stop the pinches.
+    options = {"min_chord_estimated": 0.0}
+    blind = make_detector("antipodal", unseen_blocks_fingers=False, **options)
+    assert wall_pinches(blind.detect_points(cloud, workspace))  # control: unseen taken as free
+    careful = make_detector("antipodal", **options).detect_points(cloud, workspace)
     assert wall_pinches(careful) == []
 
 
