@@ -69,7 +69,8 @@ DEFAULT_DRAWS = (
     "rgbgrasp-seed-2",
     "rgbgrasp-fused-mlp",
 )
-"""The decision benchmark's draws of the default agent (`decision_benchmark_fits.md`)."""
+"""The decision benchmark's draws of the default agent before the thin-wall floor became its
+default (`decision_benchmark_fits.md`)."""
 GROUPS = {"rgbgrasp (5 draws of the default)": DEFAULT_DRAWS}
 VARIANTS = (*DEFAULT_DRAWS, "gt-depth", "rgbd-fused")
 PAD_TOLERANCE_MM = 1.5

@@ -1,6 +1,7 @@
 """Wall pinches: how often a grasp that closes on a thin wall (a bowl's or a cup's rim) succeeds
 on each method's clouds, and what the default agent decides instead on those states under the
-thin-wall rule (`AntipodalDetectorConfig.min_chord_estimated`).
+thin-wall rule (`AntipodalDetectorConfig.min_chord_estimated`). "The default" here is the agent
+as its draws were logged, before the rule became its default (2026-12-23, on these tables).
 
     python -m benchmarks.studies.wall_pinches
     python -m benchmarks.studies.wall_pinches --draws rgbgrasp-rerun --limit 2 --out /tmp/wp
@@ -57,8 +58,8 @@ from rgbgrasp_env.protocol.statistics import (
 NAME = "wall_pinches"
 DECISIONS_FILE = f"{NAME}_decisions.jsonl"
 RULE_MIN_CHORD_M = 0.014
-"""The thin-wall rule (`AntipodalDetectorConfig.min_chord_estimated`, off by default): on an
-estimated cloud no grasp closes on less than this."""
+"""The thin-wall rule (`AntipodalDetectorConfig.min_chord_estimated`, its default since
+2026-12-23): on an estimated cloud no grasp closes on less than this."""
 WALL_CHORD_M = RULE_MIN_CHORD_M
 """A logged grasp closed on less than this (opening less two finger clearances) pinched a wall:
 the test objects' walls are 3-5 mm thick (more where a bowl's flares), their thinnest solid
