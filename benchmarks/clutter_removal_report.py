@@ -38,6 +38,7 @@ from pathlib import Path
 from benchmarks.report import method_order, write_report
 from benchmarks.results_file import RESULTS_DIR
 from rgbgrasp_env.protocol.records import load_runs
+from rgbgrasp_env.protocol.run_dir import AnotherConfigError, check_pooled_policies
 
 ROOT = Path(__file__).resolve().parent.parent
 UNCOMMITTED_DIR = ROOT / "runs" / "report"
@@ -90,6 +91,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    try:
+        warnings = check_pooled_policies(args.run_dirs)
+    except AnotherConfigError as error:
+        raise SystemExit(str(error)) from None
+    for warning in warnings:
+        print(warning, file=sys.stderr, flush=True)
     rounds, attempts = load_runs(args.run_dirs)
     if not rounds:
         raise SystemExit("no committed rounds in " + ", ".join(map(str, args.run_dirs)))

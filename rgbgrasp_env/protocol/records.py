@@ -174,19 +174,27 @@ def reopen_jsonl(path: Path) -> list[dict]:
     return lines
 
 
+def contributed_rounds(run_dirs: Iterable[Path]) -> list[tuple[Path, list[dict]]]:
+    """Per directory of `run_dirs`, in order, the committed round lines it gives when they are
+    pooled: each round once, the first directory that has it wins."""
+    out = []
+    seen: set[RoundKey] = set()
+    for run_dir in run_dirs:
+        new = []
+        for r in read_jsonl(Path(run_dir) / "rounds.jsonl"):
+            if round_key(r) not in seen:
+                seen.add(round_key(r))
+                new.append(r)
+        out.append((Path(run_dir), new))
+    return out
+
+
 def load_runs(run_dirs: Iterable[Path]) -> tuple[list[dict], list[dict]]:
     """(round lines, attempt lines) of the committed rounds of `run_dirs`, each round once (the
     first directory that has it wins); an attempt counts only if its round line was written."""
     rounds: list[dict] = []
     attempts: list[dict] = []
-    seen: set[RoundKey] = set()
-    for run_dir in run_dirs:
-        run_dir = Path(run_dir)
-        new = []
-        for r in read_jsonl(run_dir / "rounds.jsonl"):
-            if round_key(r) not in seen:
-                seen.add(round_key(r))
-                new.append(r)
+    for run_dir, new in contributed_rounds(run_dirs):
         keys = {round_key(r) for r in new}
         rounds += new
         attempts += [a for a in read_jsonl(run_dir / "attempts.jsonl") if round_key(a) in keys]

@@ -18,12 +18,18 @@ import json
 import os
 import platform
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 
 from rgbgrasp_env.protocol.config import PolicySpec, ProtocolConfig, config_to_json, same_config
-from rgbgrasp_env.protocol.records import machine_description, read_jsonl, rewrite_jsonl, round_key
+from rgbgrasp_env.protocol.records import (
+    contributed_rounds,
+    machine_description,
+    read_jsonl,
+    rewrite_jsonl,
+    round_key,
+)
 from rgbgrasp_env.robot import finger_hand
 from rgbgrasp_task.config_record import config_record, record_differences, record_sha256
 from rgbgrasp_task.workspace import Workspace
@@ -111,6 +117,45 @@ def policy_record_changes(run_dir: Path, records: Mapping[str, dict]) -> dict[st
             if differences:
                 changes[name] = differences
     return changes
+
+
+def check_pooled_policies(run_dirs: Sequence[Path]) -> list[str]:
+    """Pooling `run_dirs` (`records.contributed_rounds`) must not put rounds of one policy name
+    built two ways in one row: AnotherConfigError naming the policy and what differs when two
+    directories that give rounds of it hold different `POLICY_RECORDS_FILE` records of it.
+    Returns a warning per policy whose rounds come from several directories, one of them
+    without a record (a run from before records were kept: unchecked)."""
+    sources: dict[str, list[Path]] = {}
+    for run_dir, rounds in contributed_rounds(run_dirs):
+        for name in dict.fromkeys(r["method"] for r in rounds):
+            sources.setdefault(name, []).append(run_dir)
+    warnings = []
+    for name, dirs in sources.items():
+        if len(dirs) < 2:
+            continue
+        recorded = {}
+        for run_dir in dirs:
+            path = run_dir / POLICY_RECORDS_FILE
+            entry = json.loads(path.read_text()).get(name) if path.exists() else None
+            if entry is not None:
+                recorded[run_dir] = entry
+        first = next(iter(recorded.items()), None)
+        for run_dir, entry in recorded.items():
+            if first is not None and entry["sha256"] != first[1]["sha256"]:
+                differences = record_differences(first[1]["record"], entry["record"], added=[])
+                shown = "; ".join(differences[:8]) or "its record"
+                raise AnotherConfigError(
+                    f"policy {name!r} has rounds in {first[0]} and in {run_dir}, built "
+                    f"otherwise ({shown}); pool the directories where it is built alike"
+                )
+        unrecorded = [str(d) for d in dirs if d not in recorded]
+        if unrecorded:
+            warnings.append(
+                f"policy {name!r} has rounds in {', '.join(map(str, dirs))}; "
+                f"{', '.join(unrecorded)} holds no record of how it was built "
+                f"({POLICY_RECORDS_FILE}): pooled unchecked"
+            )
+    return warnings
 
 
 def check_policy_records(

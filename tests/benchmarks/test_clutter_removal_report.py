@@ -163,3 +163,28 @@ def test_the_report_writes_into_the_run_directory_and_publishes_only_when_asked(
         main([str(run_dir), "--publish", "--out", str(tmp_path)])  # one or the other
     with pytest.raises(SystemExit, match="no committed rounds"):
         main([str(tmp_path / "elsewhere")])
+
+
+def test_rounds_of_one_name_built_otherwise_are_not_pooled(tmp_path: Path, capsys):
+    """Two directories giving rounds of `m`: pooled where their records agree, refused where
+    they differ (naming what), warned where one has no record."""
+    dirs = [tmp_path / name for name in ("new", "old")]
+    for index, run_dir in enumerate(dirs):
+        run_dir.mkdir()
+        _write_jsonl(run_dir / "rounds.jsonl", [_round("m", index, 5, 5, 5, 5)])
+        _write_jsonl(run_dir / "attempts.jsonl", [_decision("m", index, "success", 0.01)])
+    record = {"sha256": "a" * 64, "record": {"class": "x.Policy", "floor": 0.014}}
+    (dirs[0] / "policies.json").write_text(json.dumps({"m": record}))
+    out = ["--out", str(tmp_path / "tables"), "--reference", "m"]
+    main([*map(str, dirs), *out])
+    assert "holds no record of how it was built" in capsys.readouterr().err
+    (dirs[1] / "policies.json").write_text(json.dumps({"m": record}))
+    main([*map(str, dirs), *out])
+    assert "no record" not in capsys.readouterr().err
+    other = {"sha256": "b" * 64, "record": {"class": "x.Policy", "floor": 0.0}}
+    (dirs[1] / "policies.json").write_text(json.dumps({"m": other}))
+    with pytest.raises(SystemExit, match="built otherwise .floor: 0.014 -> 0.0"):
+        main([*map(str, dirs), *out])
+    # A directory whose rounds of `m` are all shadowed by the first gives none: no conflict.
+    _write_jsonl(dirs[1] / "rounds.jsonl", [_round("m", 0, 5, 5, 5, 5)])
+    main([*map(str, dirs), *out])
