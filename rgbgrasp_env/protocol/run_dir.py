@@ -14,6 +14,7 @@ repeats nothing.
 from __future__ import annotations
 
 import datetime
+import itertools
 import json
 import os
 import platform
@@ -90,6 +91,12 @@ POLICY_RECORDS_FILE = "policies.json"
 (`rgbgrasp_task.config_record`)."""
 
 
+def stored_policy_records(run_dir: Path) -> dict[str, dict]:
+    """`run_dir`'s `POLICY_RECORDS_FILE`: {name: {"sha256", "record"}}; {} where it has none."""
+    path = Path(run_dir) / POLICY_RECORDS_FILE
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
 def policy_records(specs: Iterable[PolicySpec], fingers: str) -> dict[str, dict]:
     """{name: {"sha256", "record"}} of each spec's policy, built here as the workers build it
     (the default workspace, the hand of the environment's `fingers`): what the run's decisions
@@ -107,8 +114,7 @@ def policy_record_changes(run_dir: Path, records: Mapping[str, dict]) -> dict[st
     that `run_dir`'s `POLICY_RECORDS_FILE` holds a record of and that is built otherwise now (a
     changed default, other weights); a setting added since, with the behaviour the code had
     before it, is no difference. Reads only."""
-    path = Path(run_dir) / POLICY_RECORDS_FILE
-    stored = json.loads(path.read_text()) if path.exists() else {}
+    stored = stored_policy_records(run_dir)
     changes = {}
     for name, entry in records.items():
         old = stored.get(name)
@@ -129,23 +135,20 @@ def check_pooled_policies(run_dirs: Sequence[Path]) -> list[str]:
     for run_dir, rounds in contributed_rounds(run_dirs):
         for name in dict.fromkeys(r["method"] for r in rounds):
             sources.setdefault(name, []).append(run_dir)
+    stored = {d: stored_policy_records(d) for d in dict.fromkeys(sum(sources.values(), []))}
     warnings = []
     for name, dirs in sources.items():
         if len(dirs) < 2:
             continue
-        recorded = {}
-        for run_dir in dirs:
-            path = run_dir / POLICY_RECORDS_FILE
-            entry = json.loads(path.read_text()).get(name) if path.exists() else None
-            if entry is not None:
-                recorded[run_dir] = entry
-        first = next(iter(recorded.items()), None)
-        for run_dir, entry in recorded.items():
-            if first is not None and entry["sha256"] != first[1]["sha256"]:
-                differences = record_differences(first[1]["record"], entry["record"], added=[])
+        recorded = {d: stored[d][name] for d in dirs if name in stored[d]}
+        for first, run_dir in itertools.pairwise(recorded):
+            if recorded[run_dir]["sha256"] != recorded[first]["sha256"]:
+                differences = record_differences(
+                    recorded[first]["record"], recorded[run_dir]["record"], added=[]
+                )
                 shown = "; ".join(differences[:8]) or "its record"
                 raise AnotherConfigError(
-                    f"policy {name!r} has rounds in {first[0]} and in {run_dir}, built "
+                    f"policy {name!r} has rounds in {first} and in {run_dir}, built "
                     f"otherwise ({shown}); pool the directories where it is built alike"
                 )
         unrecorded = [str(d) for d in dirs if d not in recorded]
@@ -170,7 +173,7 @@ def check_policy_records(
     with results in the run) without any record: a run made before records were kept, its
     record taken from this build, unchecked. Returns the warnings."""
     path = Path(run_dir) / POLICY_RECORDS_FILE
-    stored = json.loads(path.read_text()) if path.exists() else {}
+    stored = stored_policy_records(run_dir)
     warnings, held = [], set(held)
     for name, entry in records.items():
         old = stored.get(name)
