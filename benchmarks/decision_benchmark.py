@@ -423,6 +423,35 @@ def paired(
     return rows
 
 
+def paired_by_cell(rows: Sequence[dict]) -> list[dict]:
+    """`paired`'s rows, one per (variant, reference): the states and both success rates over
+    all cells, then each cell's difference with its 95 % interval as text, in bold where the
+    interval excludes 0; grouped by reference, in `paired`'s order. For the Markdown table."""
+    references = list(dict.fromkeys(r["reference"] for r in rows))
+    lines: dict[tuple[str, str], dict] = {}
+    for r in sorted(rows, key=lambda r: references.index(r["reference"])):  # stable
+        lines.setdefault((r["variant"], r["reference"]), {})[(r["scene"], r["materials"])] = r
+    out = []
+    for (variant, reference), by_cell in lines.items():
+        whole = by_cell.get((ALL, ALL), {})
+        line = {
+            "variant": variant,
+            "reference": reference,
+            "states": whole.get("states", ""),
+            "success_rate": whole.get("success_rate", ""),
+            "reference_success_rate": whole.get("reference_success_rate", ""),
+        }
+        for (scene, materials), r in by_cell.items():
+            text = f"{r['difference']:+.2f}"
+            if r["difference_ci95"] is not None:
+                lo, hi = r["difference_ci95"]
+                text += f" [{lo:.2f}, {hi:.2f}]"
+            key = "all" if (scene, materials) == (ALL, ALL) else f"{scene} {materials}"
+            line[key] = f"**{text}**" if r["significant"] else text
+        out.append(line)
+    return out
+
+
 def read_variant_specs(run_dir: Path) -> dict[str, dict]:
     """`run_dir/variants.json`: {variant: its policy spec}; {} where there is none."""
     path = run_dir / "variants.json"
@@ -481,6 +510,13 @@ PAIRED_NOTES = (
 )
 
 
+PAIRED_TABLE_NOTES = (
+    " Here one line per variant and reference: `states` and the two success rates over all "
+    "cells, then per cell `difference [95 % interval]`, in bold when significant; the JSON "
+    "holds one row per cell with every figure."
+)
+
+
 def reproducing_command(run_dir: Path, lines: Sequence[dict]) -> str:
     """The command that decides as the run directory's variants did: their methods, with a
     pointer to the specs of variants that replace parts (`variants.json`)."""
@@ -519,14 +555,16 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
         machine=machines,
         command=command,
     )
+    differences = paired(lines, cells, chosen, fit_references(specs, lines))
     write_results(
         f"{RESULTS_NAME}_paired",
-        paired(lines, cells, chosen, fit_references(specs, lines)),
+        differences,
         "Decision-level benchmark: paired differences in success on the same states",
         results,
-        PAIRED_NOTES,
+        PAIRED_NOTES + PAIRED_TABLE_NOTES,
         machine=machines,
         command=command,
+        markdown_rows=paired_by_cell(differences),
     )
     write_results(
         f"{RESULTS_NAME}_fits",

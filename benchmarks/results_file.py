@@ -40,8 +40,12 @@ def write_results(
     notes: str = "",
     machine: str | None = None,
     command: str | None = None,
+    markdown_rows: Sequence[dict] | None = None,
 ) -> Path:
     """Write `<name>.json` and `<name>.md` under `out_dir`; returns the JSON path.
+
+    `markdown_rows` are what the Markdown table shows instead of `rows`: the same figures laid
+    out for people (one line where the JSON has several), which the JSON does not hold.
 
     `machine` names where the figures were measured when that is not this machine (rows gathered
     from logs that several machines wrote); by default, `machine_description()`. `command` is
@@ -59,7 +63,8 @@ def write_results(
     path = out_dir / f"{name}.json"
     result["date"] = _date_of_same_figures(path, result) or result["date"]
     path.write_text(json.dumps(result, indent=2) + "\n")
-    (out_dir / f"{name}.md").write_text(markdown_table(result, title, notes))
+    shown = result if markdown_rows is None else {**result, "rows": list(markdown_rows)}
+    (out_dir / f"{name}.md").write_text(markdown_table(shown, title, notes))
     return path
 
 

@@ -72,6 +72,9 @@ def test_a_run_resumes_without_duplicates_and_writes_the_tables(states_file, tmp
     assert {(r["variant"], r["reference"]) for r in paired} == {("rgbd-fused", "gt-depth")}
     assert all(r["states"] == 2 for r in paired)
     assert (results / "decision_benchmark.md").exists()
+    shown = (results / "decision_benchmark_paired.md").read_text()
+    assert "| variant | reference | states | success_rate | reference_success_rate | pile " in shown
+    assert "| rgbd-fused | gt-depth | 2 |" in shown
 
     capsys.readouterr()
     main(["--states", str(states_file), "--out", str(out), "--results", str(results)]
@@ -161,6 +164,25 @@ def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained():
     assert paired(lines, [("pile", "mixed")], "rgbgrasp") == [
         r for r in rows if r["reference"] != "trained"
     ]
+
+
+def test_the_paired_table_shows_one_line_per_variant_and_reference():
+    from benchmarks.decision_benchmark import paired, paired_by_cell
+
+    outcomes = {"gt-depth": "ssssssss", "rgbgrasp": "ffffffff", "other": "ssssssfs"}
+    rows = paired(_lines(outcomes, dict.fromkeys(outcomes, 0.0)), [("pile", "mixed")], "other")
+    shown = paired_by_cell(rows)
+    assert [(x["variant"], x["reference"]) for x in shown] == [
+        ("rgbgrasp", "gt-depth"), ("other", "gt-depth"), ("rgbgrasp", "other")
+    ]  # fmt: skip
+    first = shown[0]
+    assert (first["states"], first["success_rate"], first["reference_success_rate"]) == (8, 0, 1)
+    assert first["pile mixed"] == first["all"]  # one cell: the same states
+    assert first["all"].startswith("**-1.00 [") and first["all"].endswith("]**")
+    long = next(r for r in rows if (r["variant"], r["scene"]) == ("other", "all"))
+    assert not long["significant"]
+    lo, hi = long["difference_ci95"]
+    assert shown[1]["all"] == f"{long['difference']:+.2f} [{lo:.2f}, {hi:.2f}]"
 
 
 def test_draws_of_one_configuration_are_pooled_over_their_fits():
