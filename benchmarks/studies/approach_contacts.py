@@ -71,7 +71,7 @@ DEFAULT_DRAWS = (
 )
 """The decision benchmark's draws of the default agent before the thin-wall floor became its
 default (`decision_benchmark_fits.md`)."""
-GROUPS = {"rgbgrasp (5 draws of the default)": DEFAULT_DRAWS}
+GROUPS = {"rgbgrasp (5 draws, no floor)": DEFAULT_DRAWS}
 VARIANTS = (*DEFAULT_DRAWS, "gt-depth", "rgbd-fused")
 PAD_TOLERANCE_MM = 1.5
 """A touch within this of a finger's inner face (|y| = width / 2) is on the pad."""

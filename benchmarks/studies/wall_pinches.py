@@ -72,7 +72,7 @@ FULL_RUNS = {
 }
 """Draws the decision benchmark ran on every state under the rule: draw -> its rule variant."""
 GROUPS = {
-    "rgbgrasp (5 draws of the default)": DEFAULT_DRAWS,
+    "rgbgrasp (5 draws, no floor)": DEFAULT_DRAWS,
     "gt-depth": ("gt-depth",),
     "rgbd-fused": ("rgbd-fused",),
 }

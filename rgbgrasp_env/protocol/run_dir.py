@@ -155,7 +155,8 @@ def check_pooled_policies(run_dirs: Sequence[Path]) -> list[str]:
         if unrecorded:
             warnings.append(
                 f"policy {name!r} has rounds in {', '.join(map(str, dirs))}; "
-                f"{', '.join(unrecorded)} holds no record of how it was built "
+                f"{', '.join(unrecorded)} {'holds' if len(unrecorded) == 1 else 'hold'} "
+                "no record of how it was built "
                 f"({POLICY_RECORDS_FILE}): pooled unchecked"
             )
     return warnings

@@ -45,8 +45,8 @@ def test_rows_group_the_default_draws_and_leave_mismatches_out():
     ]
     assert on_pad(lines[0]) and not on_pad(lines[2]) and not on_pad(lines[4])
     table = {r["variants"]: r for r in rows(lines)}
-    assert set(table) == {"rgbgrasp (5 draws of the default)", "gt-depth"}
-    draws = table["rgbgrasp (5 draws of the default)"]
+    assert set(table) == {"rgbgrasp (5 draws, no floor)", "gt-depth"}
+    draws = table["rgbgrasp (5 draws, no floor)"]
     assert (draws["collisions"], draws["mismatches"]) == (3, 1)
     assert draws["target_share"] == pytest.approx(2 / 3, abs=1e-4)
     assert draws["target_share_ci95"] == round_interval(proportion_ci95(2, 3))

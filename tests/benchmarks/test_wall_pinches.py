@@ -50,9 +50,9 @@ def test_by_chord_splits_walls_from_solid_parts_per_group():
     ]
     assert pinches_wall(records[1]) and not pinches_wall(records[2])
     table = {(r["variants"], r["chord"][:1]): r for r in by_chord(records)}
-    walls = table[("rgbgrasp (5 draws of the default)", "<")]
+    walls = table[("rgbgrasp (5 draws, no floor)", "<")]
     assert (walls["decisions"], walls["successes"], walls["failed_approach_collision"]) == (2, 1, 1)
-    assert table[("rgbgrasp (5 draws of the default)", ">")]["success_rate"] == 1.0
+    assert table[("rgbgrasp (5 draws, no floor)", ">")]["success_rate"] == 1.0
     assert table[("gt-depth", "<")]["decisions"] == 1
     assert table[("rgbgrasp-seed-2" + RULE_SUFFIX, ">")]["decisions"] == 1
     assert ("rgbd-fused", "<") not in table
