@@ -49,6 +49,12 @@ class AntipodalDetectorConfig:
     """Neighbours in the PCA normal estimate; many, so that millimetre noise barely tilts them."""
     num_contacts: int = 256
     """Contact points sampled on the cloud."""
+    retry_contacts: int = 0
+    """When a detection returns no grasp, it samples this many contacts afresh and tries once
+    more; 0 (or no more than `num_contacts`): no second try. Where few candidates pass every
+    check (a dense pile; a cloud whose walls the floor forbids), 256 contacts can miss them
+    all: on the decision benchmark's NeRF fits 1024 found grasps on 6 of 8 states where 256
+    found none. A detection that finds grasps is unchanged."""
     cone_tilts: tuple[float, ...] = (0.0, 25.0, 50.0)
     """Tilts from straight down of the approach-direction rings; the last is the cone's edge."""
     cone_azimuths: int = 8

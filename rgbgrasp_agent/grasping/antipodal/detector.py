@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 
 from rgbgrasp_agent.grasping.antipodal.candidates import approach_directions, sample_rays
-from rgbgrasp_agent.grasping.antipodal.cloud import object_cloud
+from rgbgrasp_agent.grasping.antipodal.cloud import ObjectCloud, object_cloud
 from rgbgrasp_agent.grasping.antipodal.config import AntipodalDetectorConfig
 from rgbgrasp_agent.grasping.antipodal.evaluate import DetectionContext, evaluate_batch
 from rgbgrasp_agent.grasping.antipodal.grasps import (
@@ -115,6 +115,24 @@ class AntipodalGraspDetector:
         if cloud is None:
             return []
         context = DetectionContext.build(cloud, self._directions, lower, upper, hand, cfg)
+        kept = self._sample_and_check(cloud, context, cfg.num_contacts, rng, true_surfaces)
+        if len(kept) == 0 and cfg.retry_contacts > cfg.num_contacts:
+            kept = self._sample_and_check(cloud, context, cfg.retry_contacts, rng, true_surfaces)
+            self.last_counts["retried"] = 1
+        return [to_grasp(kept, i, cfg.hand_x_hint) for i in range(len(kept))]
+
+    def _sample_and_check(
+        self,
+        cloud: ObjectCloud,
+        context: DetectionContext,
+        num_contacts: int,
+        rng: np.random.Generator,
+        true_surfaces: bool,
+    ) -> GraspFields:
+        """Steps 4 to 6 of the package docstring for `num_contacts` sampled contacts: the
+        suppressed, width-tightened survivors (past the floor on an estimate), best first;
+        `last_counts` says how many passed each check."""
+        cfg = replace(context.config, num_contacts=num_contacts)
         ci, di, closing = sample_rays(cloud.normals, cloud.contact_pool, self._directions, cfg, rng)
         self.last_counts = counts = {"rays": len(ci)}
         found = GraspFields.concatenate(
@@ -125,11 +143,11 @@ class AntipodalGraspDetector:
         )
         kept = suppress(found, cfg.nms_distance, cfg.nms_angle, cfg.top_k)
         counts["kept"] = len(kept)
-        chords = refine_widths(kept, cloud.points, cloud.tree, hand, cfg.finger_clearance)
+        chords = refine_widths(kept, cloud.points, cloud.tree, context.hand, cfg.finger_clearance)
         if not true_surfaces and cfg.min_chord_estimated > 0.0:
             kept = kept.take(np.flatnonzero(chords >= cfg.min_chord_estimated))
             counts["past_the_walls"] = len(kept)
-        return [to_grasp(kept, i, cfg.hand_x_hint) for i in range(len(kept))]
+        return kept
 
     def hand_for(self, given: HandGeometry | None = None) -> HandGeometry:
         """The hand a call plans for: the constructor's if set, else `given`, else `PANDA_HAND`."""

@@ -189,6 +189,29 @@ def test_the_thin_wall_floor_applies_to_estimates_only(detector, workspace):
     assert detector.detect(_scene(cloud, workspace, true_surfaces=True)) == pinch
 
 
+def test_a_detection_that_finds_nothing_tries_again_on_more_contacts(workspace):
+    """A 24 cm slab (wider than the hand every way) with a 3 x 5 cm post rising 2 cm out of it
+    near an edge: few sampled contacts lie where a grasp passes. 16 contacts find none, and the
+    retry's 256 find the post; a first pass that finds grasps is returned as it is."""
+    slab = Primitive("box", (0.24, 0.24, 0.03), tuple(CENTRE), 0.0)
+    post = Primitive("box", (0.03, 0.05, 0.05), (CENTRE[0], 0.10), 0.0)
+    cloud = sample_scene([slab, post], 30000, np.random.default_rng(0))
+    assert AntipodalGraspDetector(num_contacts=16, retry_contacts=0).detect_points(
+        cloud, workspace
+    ) == []  # fmt: skip
+    retrying = AntipodalGraspDetector(num_contacts=16, retry_contacts=256)
+    grasps = retrying.detect_points(cloud, workspace)
+    assert grasps and retrying.last_counts["retried"] == 1
+    assert all(np.linalg.norm(g.position[:2] - (CENTRE[0], 0.10)) < 0.02 for g in grasps)
+    first = AntipodalGraspDetector(num_contacts=8, retry_contacts=0).detect_points(
+        cloud, workspace, seed=2
+    )
+    assert first
+    same = AntipodalGraspDetector(num_contacts=8, retry_contacts=256)
+    assert same.detect_points(cloud, workspace, seed=2) == first
+    assert "retried" not in same.last_counts
+
+
 def test_hand_below_the_table_is_rejected(detector, workspace):
     """A 2 cm tall puck: every grasp keeps the fingertips above the table."""
     puck = Primitive("cylinder", (0.025, 0.02), tuple(CENTRE))
