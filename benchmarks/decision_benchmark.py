@@ -101,13 +101,14 @@ SOURCE_RUNS = ("benchmarks/results/runs/approach_rgbd", "benchmarks/results/runs
 """The committed logged rounds the pool is built from (relative to the repository root)."""
 SOURCE_METHODS = ("gt-depth", "rgbd-fused", "rgbgrasp")
 DEFAULT_METHODS = ("gt-depth", "rgbd-fused", "rgbgrasp")
-REFERENCES = ("gt-depth", "rgbd-fused", "rgbd-fused-walls-14mm")
-"""The variants every other one is compared with, state by state: the ceiling, and fused
-sensor depth as logged before the thin-wall floor (`AntipodalDetectorConfig.
-min_chord_estimated`) was its default and as it is built since."""
-CHOSEN = "rgbgrasp-fused-walls-14mm"
+REFERENCES = ("gt-depth-retry", "rgbd-fused-walls-14mm-retry", "gt-depth", "rgbd-fused")
+"""The variants every other one is compared with, state by state: the ceiling and fused sensor
+depth as they are built now (the detector's thin-wall floor, `AntipodalDetectorConfig.
+min_chord_estimated`, and its second try on more contacts, `retry_contacts`), then both as
+logged before either existed."""
+CHOSEN = "rgbgrasp-fused-walls-14mm-retry"
 """The agent's default configuration: the variant its row marks as `chosen` (trainer seed 0,
-the fused MLP kernel, the thin-wall floor)."""
+the fused MLP kernel, the thin-wall floor, the detector's second try)."""
 OBSERVATION_FLAGS = ("num_views", "image_size", "robot", "rmse_stride")
 """`ProtocolConfig` fields that are options here: how a state is observed and measured."""
 RESULTS_NAME = "decision_benchmark"

@@ -28,10 +28,10 @@ How it works, in the world frame (metres); the module doing each step in bracket
    tighten their widths to the points between the pads, the maps' cells overstate them
    (`grasps`). On a cloud that estimates the surfaces, drop the grasps that close on less
    material than `min_chord_estimated` (14 mm): a wall's pinch needs millimetres that only the
-   true surfaces have (`SceneEstimate.true_surfaces`). Where none is left, steps 4 to 6 can
-   run once more on `retry_contacts` contacts sampled afresh (off by default): few candidates
-   pass every check on some clouds, and 256 contacts can miss them all. `detector` runs these
-   steps in order.
+   true surfaces have (`SceneEstimate.true_surfaces`). Where none is left, steps 4 to 6 run
+   once more on `retry_contacts` (1024) contacts sampled afresh: few candidates pass every
+   check on some clouds, and 256 contacts can miss them all. `detector` runs these steps in
+   order.
 
 Because a front-depth map stores the first material along the approach, the finger and casing
 checks cover the whole straight-line path in, not only the final pose. Obstacle points

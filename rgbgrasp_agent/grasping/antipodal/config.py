@@ -12,7 +12,10 @@ from rgbgrasp_task.hand import HandGeometry
 class AntipodalDetectorConfig:
     """Settings of `AntipodalGraspDetector`. Lengths in metres, angles in degrees."""
 
-    settings_before_they_existed: ClassVar[dict[str, Any]] = {"min_chord_estimated": 0.0}
+    settings_before_they_existed: ClassVar[dict[str, Any]] = {
+        "min_chord_estimated": 0.0,
+        "retry_contacts": 0,
+    }
     """What the code did before these settings existed, where their default does otherwise: a
     run recorded before (`rgbgrasp_task.config_record`) is not resumed with the new default."""
 
@@ -49,12 +52,14 @@ class AntipodalDetectorConfig:
     """Neighbours in the PCA normal estimate; many, so that millimetre noise barely tilts them."""
     num_contacts: int = 256
     """Contact points sampled on the cloud."""
-    retry_contacts: int = 0
+    retry_contacts: int = 1024
     """When a detection returns no grasp, it samples this many contacts afresh and tries once
-    more; 0 (or no more than `num_contacts`): no second try. Where few candidates pass every
-    check (a dense pile; a cloud whose walls the floor forbids), 256 contacts can miss them
-    all: on the decision benchmark's NeRF fits 1024 found grasps on 6 of 8 states where 256
-    found none. A detection that finds grasps is unchanged."""
+    more; 0 (or no more than `num_contacts`): no second try (the default until 2026-12-23). A
+    detection that finds grasps is unchanged. Where few candidates pass every check (a dense
+    pile; a cloud whose walls the floor forbids), 256 contacts can miss them all: on the
+    decision benchmark, 1024 found a grasp on 8 of the 22 states where the floored NeRF (two
+    fits) and fused sensor depth found none, and 5 of those grasps held
+    (`benchmarks/results/findings.md`, 2026-12-23, ninth session)."""
     cone_tilts: tuple[float, ...] = (0.0, 25.0, 50.0)
     """Tilts from straight down of the approach-direction rings; the last is the cone's edge."""
     cone_azimuths: int = 8

@@ -210,6 +210,7 @@ def test_a_detection_that_finds_nothing_tries_again_on_more_contacts(workspace):
     same = AntipodalGraspDetector(num_contacts=8, retry_contacts=256)
     assert same.detect_points(cloud, workspace, seed=2) == first
     assert "retried" not in same.last_counts
+    assert AntipodalGraspDetector().config.retry_contacts == 1024
 
 
 def test_hand_below_the_table_is_rejected(detector, workspace):
