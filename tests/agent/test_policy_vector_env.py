@@ -16,7 +16,8 @@ SEED = 1  # sub-environment 0 gets seed 1 (grasps to try), 1 gets seed 2 (none: 
 
 
 def _agent(workspace):
-    detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND)
+    # Without the detector's second try, seed 2's tiny scene gives no grasp (its retry finds one).
+    detector = make_detector("antipodal", hand=SIMULATED_PANDA_HAND, retry_contacts=0)
     return make_agent("gt-depth", workspace, detector=detector)
 
 

@@ -458,11 +458,12 @@ def test_detect_reads_the_scenes_obstacle_cloud(detector, workspace):
 
 
 def test_a_finger_margin_keeps_the_fingers_that_far_from_material(workspace):
-    """With 3.5 cm gaps a finger (1.8 cm), its clearance (0.75 cm) and the maps' cells fit
-    beside the box (the control test above); grown by a 5 mm margin on every side they do not,
-    and the narrow-side grasp is gone, while the box alone keeps it (the margin stays inside
-    the clearance)."""
-    cloud = _walled_box(0.035, seed=8)
+    """With 3.2 cm gaps a finger (1.8 cm) and its clearance (0.75 cm) fit beside the box, a
+    2.5 mm map cell included; grown by a 5 mm margin on every side they need 3.05 cm and up to
+    a cell more, and the narrow-side grasp is gone (on 3.5 cm gaps it is not: the margin then
+    fits, which only a detection's few samples had hidden), while the box alone keeps it (the
+    margin stays inside the clearance)."""
+    cloud = _walled_box(0.032, seed=8)
     plain = make_detector("antipodal").detect_points(cloud, workspace)
     assert any(abs(g.closing @ NARROW) > 0.99 for g in _narrow_grasps_on_box(plain))
     grown = make_detector("antipodal", finger_margin=0.005)
