@@ -52,7 +52,9 @@ class AntipodalGraspDetector:
         self.config = base
         self._directions = approach_directions(base.cone_tilts, base.cone_azimuths)
         self.last_counts: dict[str, int] = {}
-        """Candidates left after each check in the last call that sampled any (diagnostics)."""
+        """Candidates left after each check in the last call that sampled any (diagnostics);
+        where the call tried a second time (`retry_contacts`), the second try's, with
+        `"retried": 1`."""
 
     def detect(self, scene: SceneEstimate, *, seed: int | None = None) -> list[Grasp]:
         """Grasps on the scene's cloud, best first (`GraspDetector.detect`); [] for an empty
