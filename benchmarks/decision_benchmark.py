@@ -501,9 +501,9 @@ NOTES = (
     "with scene and materials 'all' pool every cell."
 )
 PAIRED_NOTES = (
-    "Each variant against the references (the ceiling and fused sensor depth as the detector "
-    "is built now, gt-depth-retry and rgbd-fused-walls-14mm-retry, then gt-depth and "
-    "rgbd-fused as first logged) and against the chosen variant (the agent's default), and a "
+    f"Each variant against the references ({', '.join(REFERENCES)}: the ceiling and fused "
+    "sensor depth as the detector is built now, then as first logged) and against the chosen "
+    "variant (the agent's default), and a "
     "variant that loads another's NeRF fits (a shared `fit_cache` and the same options that "
     "shape a fit) against that one too, on the states both decided: "
     "`difference` = success_rate - reference_success_rate, with its 95 % interval (MOVER with "
