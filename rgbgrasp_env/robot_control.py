@@ -301,10 +301,13 @@ KINEMATIC_ARMATURE = 50.0
 """Reflected inertia (kg m^2 or kg) given to kinematically driven joints."""
 
 
-def _make_kinematic(model: mujoco.MjModel, dofs: np.ndarray, bodies: list[int]) -> None:
+def _make_kinematic(model: mujoco.MjModel, dofs: np.ndarray) -> None:
+    """Give the driven joints a large armature and no damping. Gravity is left on: the driven
+    joints' positions are written every physics step, and the fingers' weight (a few grams)
+    is nothing against their actuator. (Setting `model.body_gravcomp` here, as earlier
+    versions did, changed nothing: a model compiled without gravity compensation skips it.)"""
     model.dof_armature[dofs] = KINEMATIC_ARMATURE
     model.dof_damping[dofs] = 0.0
-    model.body_gravcomp[bodies] = 1.0
 
 
 class ArmController(RobotController):
@@ -318,7 +321,7 @@ class ArmController(RobotController):
         arm_joint_ids = {model.joint(j).id for j in ARM_JOINTS}
         self._arm_act = [a for a in range(model.nu) if model.actuator_trnid[a, 0] in arm_joint_ids]
         robot_bodies = [b for b in range(model.nbody) if model.body(b).name.startswith("panda0_")]
-        _make_kinematic(model, self._arm_dof, robot_bodies)
+        _make_kinematic(model, self._arm_dof)
         self._robot_bodies = np.array(robot_bodies)
         self._set_collision_geoms(robot_bodies)
         self.free_space_check_every = 3
@@ -519,9 +522,7 @@ class FlyingHandController(RobotController):
         self._qpos = model.jnt_qposadr[joint]
         self._dof = model.jnt_dofadr[joint]
         hand_bodies = [b for b in range(model.nbody) if model.body(b).name.startswith(self.PREFIX)]
-        _make_kinematic(
-            model, np.arange(self._dof, self._dof + 6), [model.body(self.MOUNT).id, *hand_bodies]
-        )
+        _make_kinematic(model, np.arange(self._dof, self._dof + 6))
         self._set_collision_geoms([model.body(self.MOUNT).id, *hand_bodies])
         self._home = np.asarray(home)
         # Mount-to-TCP and mount-to-camera transforms are constant: read them once.
