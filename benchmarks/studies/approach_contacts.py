@@ -39,18 +39,16 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from benchmarks.decision_benchmark import STATES_FILE
-from benchmarks.results_file import RESULTS_DIR, write_results
+from benchmarks.results_file import write_results
 from benchmarks.studies.grasp_disturbance import (
-    RECORDS_FILE,
     read_records,
     replay_all,
+    replay_study_parser,
     run_config,
 )
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig
@@ -236,15 +234,9 @@ NOTES = (
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.studies.approach_contacts",
-        description=__doc__.split("\n\n")[0],
+    parser = replay_study_parser(
+        "benchmarks.studies.approach_contacts", __doc__, VARIANTS, "only the first N collisions"
     )
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
-    parser.add_argument("--records", type=Path, default=RECORDS_FILE, help="(%(default)s)")
-    parser.add_argument("--states", type=Path, default=STATES_FILE, help="(%(default)s)")
-    parser.add_argument("--limit", type=int, default=None, help="only the first N collisions")
-    parser.add_argument("--out", type=Path, default=RESULTS_DIR, help="(%(default)s)")
     return parser.parse_args(argv)
 
 

@@ -288,16 +288,24 @@ def report(
 # -- the command line ------------------------------------------------------------------------------
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.studies.grasp_disturbance",
-        description=__doc__.split("\n\n")[0],
-    )
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
+def replay_study_parser(
+    module: str, doc: str, variants: Sequence[str], limit_help: str
+) -> argparse.ArgumentParser:
+    """The command line of a study that replays logged decisions of the decision benchmark:
+    which variants, the decision records, the frozen states, a limit and the results folder."""
+    parser = argparse.ArgumentParser(prog=f"python -m {module}", description=doc.split("\n\n")[0])
+    parser.add_argument("--variants", nargs="+", default=list(variants))
     parser.add_argument("--records", type=Path, default=RECORDS_FILE, help="(%(default)s)")
     parser.add_argument("--states", type=Path, default=STATES_FILE, help="(%(default)s)")
-    parser.add_argument("--limit", type=int, default=None, help="only the first N grasps")
+    parser.add_argument("--limit", type=int, default=None, help=limit_help)
     parser.add_argument("--out", type=Path, default=RESULTS_DIR, help="(%(default)s)")
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    parser = replay_study_parser(
+        "benchmarks.studies.grasp_disturbance", __doc__, VARIANTS, "only the first N grasps"
+    )
     return parser.parse_args(argv)
 
 
