@@ -303,9 +303,10 @@ KINEMATIC_ARMATURE = 50.0
 
 def _make_kinematic(model: mujoco.MjModel, dofs: np.ndarray) -> None:
     """Give the driven joints a large armature and no damping. Gravity is left on: the driven
-    joints' positions are written every physics step, and the fingers' weight (0.09 kg each
-    in the model) is little against their actuator. (Setting `model.body_gravcomp` here, as earlier
-    versions did, changed nothing: a model compiled without gravity compensation skips it.)"""
+    joints' positions are written every physics step, and the fingers' weight (0.09 kg each in
+    the model) is little against their actuator. (Setting `model.body_gravcomp` here, as
+    earlier versions did, changed nothing: a model compiled without gravity compensation skips
+    it.)"""
     model.dof_armature[dofs] = KINEMATIC_ARMATURE
     model.dof_damping[dofs] = 0.0
 
