@@ -172,7 +172,7 @@ def matching_draws(
     return partners
 
 
-def _successes(won: set, draws: Sequence[str], states: Sequence[str]) -> list:
+def successes_per_state(won: set, draws: Sequence[str], states: Sequence[str]) -> list:
     """[(successes over `draws`, len(draws))] per state; `won` holds the successful
     (variant, state) pairs."""
     return [(sum((d, s) in won for d in draws), len(draws)) for s in states]
@@ -215,10 +215,11 @@ def pooled_rows(
             states = sorted(here.intersection(*(decided[d] for d in draws)))
             if not states:
                 continue
-            mine = _successes(won, draws, states)
+            mine = successes_per_state(won, draws, states)
             rate = sum(y for y, _ in mine) / sum(x for _, x in mine)
             per_draw = [
-                round4(sum(y for y, _ in _successes(won, [d], states)) / len(states)) for d in draws
+                round4(sum(y for y, _ in successes_per_state(won, [d], states)) / len(states))
+                for d in draws
             ]
             base = {
                 "configuration": group,
@@ -240,8 +241,8 @@ def pooled_rows(
                 common = [s for s in states if all(s in decided[r] for r in ref_draws)]
                 if not common:
                     continue
-                a = _successes(won, draws, common)
-                b = _successes(won, ref_draws, common)
+                a = successes_per_state(won, draws, common)
+                b = successes_per_state(won, ref_draws, common)
                 diff, interval = paired_ratio_difference(a, b)
                 ci = round_interval(interval)
                 rows.append(

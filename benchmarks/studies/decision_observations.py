@@ -1,0 +1,284 @@
+"""The decision benchmark under other observations: the same frozen states decided with other
+capture settings (views per trajectory, image size, robot), set side by side and paired by state.
+
+A decision-benchmark run directory holds one observation (`decision_benchmark.open_run_dir`
+refuses another), so a capture setting is decided in a run directory of its own, e.g.
+
+    python -m benchmarks.decision_benchmark --methods rgbgrasp --num-views 24 \
+        --out benchmarks/results/runs/decision_benchmark_24_views \
+        --results benchmarks/results/decision_benchmark_24_views --chosen rgbgrasp --resume
+
+and this study reads several such directories:
+
+    RUNS=benchmarks/results/runs
+    DRAWS=rgbgrasp-fused-walls-14mm-retry,rgbgrasp-fused-seed-3-walls-14mm-retry
+    python -m benchmarks.studies.decision_observations \
+        --entry "rgbgrasp, 12 views=$RUNS/decision_benchmark:$DRAWS" \
+        --entry "rgbgrasp, 24 views=$RUNS/decision_benchmark_24_views:rgbgrasp"
+
+An entry is `LABEL=RUN_DIR:VARIANT[,VARIANT...]`; the variants of one entry are draws of one
+configuration (fits of other trainer seeds), pooled as `decision_draws` pools them: per state
+the successes over the draws, the states as the independent units. Every run directory must
+hold decisions on the same pool (its `config.json` names the pool's hash). Two tables:
+`<name>` (per entry and cell: its observation, states, success rate with its 95 % interval,
+each draw's rate, the failures' kinds as fractions of the states, mean reconstruction seconds)
+and `<name>_paired` (each entry against each `--against` entry, by default the first, on the
+states both decided: the paired difference of success and its 95 % interval).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarks.decision_draws import successes_per_state
+from benchmarks.results_file import RESULTS_DIR, write_results
+from rgbgrasp_env.protocol import read_jsonl
+from rgbgrasp_env.protocol.decision_states import ALL, in_cell
+from rgbgrasp_env.protocol.statistics import (
+    excludes_zero,
+    made_reconstruction_seconds,
+    paired_ratio_difference,
+    ratio_ci95,
+    round4,
+    round_interval,
+)
+
+NAME = "decision_observations"
+OBSERVATION_FIELDS = ("num_views", "image_size", "robot")
+"""What of a run directory's environment the tables show beside each entry."""
+FAILURES = ("approach_collision", "nothing_grasped", "unreachable")
+"""Failure reasons counted per entry (fractions of its states); the rest go to `failed_other`."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One configuration as decided in one run directory: its draws' decision lines."""
+
+    label: str
+    run_dir: Path
+    draws: tuple[str, ...]
+    observation: dict[str, Any]
+    states_sha256: str
+    lines: tuple[dict, ...]
+
+
+def parse_entry(text: str) -> tuple[str, Path, tuple[str, ...]]:
+    """`LABEL=RUN_DIR:VARIANT[,VARIANT...]` as (label, run directory, variants)."""
+    label, sep, rest = text.partition("=")
+    run_dir, colon, variants = rest.rpartition(":")
+    draws = tuple(v.strip() for v in variants.split(",") if v.strip())
+    if not sep or not label.strip() or not colon or not run_dir or not draws:
+        raise ValueError(f"an entry is LABEL=RUN_DIR:VARIANT[,VARIANT...], not {text!r}")
+    return label.strip(), Path(run_dir), draws
+
+
+def load_entry(label: str, run_dir: Path, draws: Sequence[str]) -> Entry:
+    """The entry's decision lines from `run_dir`, checked: a decision-benchmark run directory
+    that holds every draw named."""
+    config_path = run_dir / "config.json"
+    if not config_path.is_file():
+        raise ValueError(f"{run_dir} is not a decision-benchmark run: it has no config.json")
+    config = json.loads(config_path.read_text())
+    lines = read_jsonl(run_dir / "decisions.jsonl")
+    held = {x["variant"] for x in lines}
+    missing = [d for d in draws if d not in held]
+    if missing:
+        raise ValueError(
+            f"{run_dir} holds no decisions of {', '.join(missing)} "
+            f"(it holds: {', '.join(sorted(held))})"
+        )
+    environment = config["environment"]
+    return Entry(
+        label=label,
+        run_dir=run_dir,
+        draws=tuple(draws),
+        observation={f: environment.get(f) for f in OBSERVATION_FIELDS},
+        states_sha256=config["states_sha256"],
+        lines=tuple(x for x in lines if x["variant"] in draws),
+    )
+
+
+def check_same_pool(entries: Sequence[Entry]) -> None:
+    """Entries pair by state only if they decided on the same pool."""
+    pools = {e.states_sha256 for e in entries}
+    if len(pools) > 1:
+        shown = "; ".join(f"{e.label}: {e.run_dir} ({e.states_sha256[:12]})" for e in entries)
+        raise ValueError(f"the run directories decided on different pools of states: {shown}")
+
+
+def _cells(entries: Sequence[Entry]) -> list[tuple[str, str]]:
+    return list(dict.fromkeys((x["scene"], x["materials"]) for e in entries for x in e.lines))
+
+
+def _complete_states(entry: Entry, cell: tuple[str, str]) -> list[str]:
+    """The cell's states every draw of the entry decided."""
+    decided = [
+        {x["state"] for x in entry.lines if x["variant"] == d and in_cell(x, cell)}
+        for d in entry.draws
+    ]
+    return sorted(set.intersection(*decided))
+
+
+def _won(entry: Entry) -> set[tuple[str, str]]:
+    return {(x["variant"], x["state"]) for x in entry.lines if x["outcome"] == "success"}
+
+
+def entry_rows(entries: Sequence[Entry]) -> list[dict]:
+    """Per entry, per cell and over all cells (scene and materials "all")."""
+    rows = []
+    for cell in [*_cells(entries), (ALL, ALL)]:
+        for e in entries:
+            states = _complete_states(e, cell)
+            if not states:
+                continue
+            counts = successes_per_state(_won(e), e.draws, states)
+            decided = [x for x in e.lines if x["state"] in set(states)]
+            reasons = [x["failure_reason"] for x in decided if x["outcome"] == "failure"]
+            made = made_reconstruction_seconds([x["timing"] for x in decided])
+            row: dict[str, Any] = {
+                "entry": e.label,
+                "run_dir": str(e.run_dir),
+                **e.observation,
+                "draws": ", ".join(e.draws),
+                "scene": cell[0],
+                "materials": cell[1],
+                "states": len(states),
+                "success_rate": round4(sum(y for y, _ in counts) / sum(x for _, x in counts)),
+                "success_rate_ci95": round_interval(
+                    ratio_ci95([y for y, _ in counts], [x for _, x in counts])
+                ),
+                "success_rate_per_draw": [
+                    round4(
+                        sum(y for y, _ in successes_per_state(_won(e), [d], states)) / len(states)
+                    )
+                    for d in e.draws
+                ],
+            }
+            for reason in FAILURES:
+                row[f"failed_{reason}"] = round4(reasons.count(reason) / len(decided))
+            row["failed_other"] = round4(sum(r not in FAILURES for r in reasons) / len(decided))
+            row["no_grasp"] = round4(
+                sum(x["outcome"] == "no_grasp" for x in decided) / len(decided)
+            )
+            row["reconstruct_s"] = round(sum(made) / len(made), 3) if made else None
+            rmses = [x["depth_rmse_m"] for x in decided if x.get("depth_rmse_m") is not None]
+            row["depth_rmse_m"] = round(sum(rmses) / len(rmses), 6) if rmses else None
+            rows.append(row)
+    return rows
+
+
+def paired_rows(entries: Sequence[Entry], against: Sequence[str]) -> list[dict]:
+    """Each entry against each entry labelled in `against`, per cell and over all cells, on
+    the states both decided in full."""
+    by_label = {e.label: e for e in entries}
+    rows = []
+    for cell in [*_cells(entries), (ALL, ALL)]:
+        for ref_label in against:
+            ref = by_label[ref_label]
+            for e in entries:
+                if e.label == ref_label:
+                    continue
+                common = sorted(set(_complete_states(e, cell)) & set(_complete_states(ref, cell)))
+                if not common:
+                    continue
+                a = successes_per_state(_won(e), e.draws, common)
+                b = successes_per_state(_won(ref), ref.draws, common)
+                diff, interval = paired_ratio_difference(a, b)
+                ci = round_interval(interval)
+                rows.append(
+                    {
+                        "entry": e.label,
+                        "against": ref_label,
+                        "scene": cell[0],
+                        "materials": cell[1],
+                        "states": len(common),
+                        "success_rate": round4(sum(y for y, _ in a) / sum(x for _, x in a)),
+                        "against_success_rate": round4(sum(y for y, _ in b) / sum(x for _, x in b)),
+                        "difference": round4(diff),
+                        "difference_ci95": ci,
+                        "significant": excludes_zero(ci),
+                    }
+                )
+    return rows
+
+
+def machines(entries: Sequence[Entry]) -> str:
+    return "; ".join(sorted({x.get("machine", "unknown") for e in entries for x in e.lines}))
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.studies.decision_observations",
+        description=__doc__.split("\n\n")[0],
+    )
+    ap.add_argument(
+        "--entry",
+        action="append",
+        required=True,
+        metavar="LABEL=RUN_DIR:VARIANT[,VARIANT...]",
+        help="a configuration as decided in a run directory; its variants are draws, pooled; "
+        "repeatable, at least two",
+    )
+    ap.add_argument(
+        "--against",
+        action="append",
+        metavar="LABEL",
+        help="entries every other entry is paired against (repeatable; default: the first)",
+    )
+    ap.add_argument("--out", type=Path, default=RESULTS_DIR, help="where the tables go")
+    ap.add_argument("--name", default=NAME, help="the tables' file name")
+    args = ap.parse_args(argv)
+    if len(args.entry) < 2:
+        ap.error("give at least two --entry")
+    try:
+        args.parsed = [parse_entry(t) for t in args.entry]
+    except ValueError as error:
+        ap.error(str(error))
+    labels = [label for label, _, _ in args.parsed]
+    if len(set(labels)) != len(labels):
+        ap.error(f"entry labels repeat: {labels}")
+    args.against = args.against or [labels[0]]
+    unknown = [a for a in args.against if a not in labels]
+    if unknown:
+        ap.error(f"--against names no entry: {unknown} (entries: {labels})")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    args = parse_args(argv)
+    try:
+        entries = [load_entry(*parsed) for parsed in args.parsed]
+        check_same_pool(entries)
+    except ValueError as error:
+        raise SystemExit(str(error)) from None
+    machine = machines(entries)
+    write_results(
+        args.name,
+        entry_rows(entries),
+        "The decision benchmark under other observations: success per entry and cell",
+        out_dir=args.out,
+        machine=machine,
+        notes="Draws of an entry are pooled per state (the states as units); failures and "
+        "no_grasp are fractions of the entry's decisions; reconstruct_s compares within one "
+        "machine and session only.",
+    )
+    write_results(
+        f"{args.name}_paired",
+        paired_rows(entries, args.against),
+        "The decision benchmark under other observations: paired by state",
+        out_dir=args.out,
+        machine=machine,
+        notes="difference: the entry's success minus the `against` entry's on the states both "
+        "decided, each state's successes pooled over the entry's draws; 95 % interval "
+        "(statistics.paired_ratio_difference).",
+    )
+    print(f"wrote {args.out / args.name}.md and {args.out / args.name}_paired.md")
+
+
+if __name__ == "__main__":
+    main()
