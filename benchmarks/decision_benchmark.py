@@ -519,12 +519,38 @@ PAIRED_TABLE_NOTES = (
 )
 
 
+def observation_arguments(run_dir: Path) -> list[str]:
+    """The command-line flags that observe the states as `run_dir` did (those of
+    `OBSERVATION_FLAGS` off their defaults) and `--out` when it is not the default run
+    directory: what a command needs to decide in that run directory again."""
+    args = []
+    path = Path(run_dir) / "config.json"
+    if path.is_file():
+        environment = json.loads(path.read_text())["environment"]
+        defaults = environment_json(ProtocolConfig())
+        for flag in OBSERVATION_FLAGS:
+            value = environment.get(flag, defaults[flag])
+            if value != defaults[flag]:
+                values = value if isinstance(value, list) else [value]
+                args += [f"--{flag.replace('_', '-')}", *map(str, values)]
+    if Path(run_dir).resolve() != RUN_DIR.resolve():
+        args += ["--out", _shown_path(run_dir)]
+    return args
+
+
 def reproducing_command(run_dir: Path, lines: Sequence[dict]) -> str:
-    """The command that decides as the run directory's variants did: their methods, with a
-    pointer to the specs of variants that replace parts (`variants.json`)."""
+    """The command that decides as the run directory's variants did: their methods, in its
+    observation (`observation_arguments`), with a pointer to the specs of variants that replace
+    parts (`variants.json`)."""
     variants = list(dict.fromkeys(x["variant"] for x in lines))
     plain = [v for v in variants if v == next(x["method"] for x in lines if x["variant"] == v)]
-    command = f"python -m benchmarks.decision_benchmark --methods {' '.join(plain)}"
+    command = " ".join(
+        [
+            "python -m benchmarks.decision_benchmark --methods",
+            *plain,
+            *observation_arguments(run_dir),
+        ]
+    )
     others = [v for v in variants if v not in plain]
     if others:
         command += f" (and {', '.join(others)}: see {_shown_path(run_dir)}/variants.json)"

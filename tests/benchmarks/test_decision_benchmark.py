@@ -59,6 +59,11 @@ def test_a_run_resumes_without_duplicates_and_writes_the_tables(states_file, tmp
     assert len(read_jsonl(out / "decisions.jsonl")) == 4
 
     table = json.loads((results / "decision_benchmark.json").read_text())
+    # the tables' command decides in this run directory again: its observation and --out
+    assert table["command"] == " ".join(
+        ["python -m benchmarks.decision_benchmark --methods gt-depth rgbd-fused", *OBSERVATION]
+        + ["--out", str(out)]
+    )
     rows = {(r["variant"], r["scene"]): r for r in table["rows"]}
     assert set(rows) == {(v, s) for v in ("gt-depth", "rgbd-fused") for s in ("pile", "all")}
     row = rows[("gt-depth", "pile")]
