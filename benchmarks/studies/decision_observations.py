@@ -137,7 +137,8 @@ def entry_rows(entries: Sequence[Entry]) -> list[dict]:
             if not states:
                 continue
             counts = successes_per_state(_won(e), e.draws, states)
-            decided = [x for x in e.lines if x["state"] in set(states)]
+            in_states = set(states)
+            decided = [x for x in e.lines if x["state"] in in_states]
             reasons = [x["failure_reason"] for x in decided if x["outcome"] == "failure"]
             made = made_reconstruction_seconds([x["timing"] for x in decided])
             row: dict[str, Any] = {
