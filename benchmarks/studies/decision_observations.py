@@ -32,6 +32,7 @@ import argparse
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +66,11 @@ class Entry:
     observation: dict[str, Any]
     states_sha256: str
     lines: tuple[dict, ...]
+
+    @cached_property
+    def won(self) -> set[tuple[str, str]]:
+        """The (variant, state) pairs of its successful decisions."""
+        return {(x["variant"], x["state"]) for x in self.lines if x["outcome"] == "success"}
 
 
 def parse_entry(text: str) -> tuple[str, Path, tuple[str, ...]]:
@@ -124,8 +130,9 @@ def _complete_states(entry: Entry, cell: tuple[str, str]) -> list[str]:
     return sorted(set.intersection(*decided))
 
 
-def _won(entry: Entry) -> set[tuple[str, str]]:
-    return {(x["variant"], x["state"]) for x in entry.lines if x["outcome"] == "success"}
+def _rate(counts: Sequence[tuple[int, int]]) -> float:
+    """Successes over decisions of `successes_per_state`'s pairs."""
+    return sum(y for y, _ in counts) / sum(x for _, x in counts)
 
 
 def entry_rows(entries: Sequence[Entry]) -> list[dict]:
@@ -136,7 +143,7 @@ def entry_rows(entries: Sequence[Entry]) -> list[dict]:
             states = _complete_states(e, cell)
             if not states:
                 continue
-            counts = successes_per_state(_won(e), e.draws, states)
+            counts = successes_per_state(e.won, e.draws, states)
             in_states = set(states)
             decided = [x for x in e.lines if x["state"] in in_states]
             reasons = [x["failure_reason"] for x in decided if x["outcome"] == "failure"]
@@ -149,15 +156,12 @@ def entry_rows(entries: Sequence[Entry]) -> list[dict]:
                 "scene": cell[0],
                 "materials": cell[1],
                 "states": len(states),
-                "success_rate": round4(sum(y for y, _ in counts) / sum(x for _, x in counts)),
+                "success_rate": round4(_rate(counts)),
                 "success_rate_ci95": round_interval(
                     ratio_ci95([y for y, _ in counts], [x for _, x in counts])
                 ),
                 "success_rate_per_draw": [
-                    round4(
-                        sum(y for y, _ in successes_per_state(_won(e), [d], states)) / len(states)
-                    )
-                    for d in e.draws
+                    round4(_rate(successes_per_state(e.won, [d], states))) for d in e.draws
                 ],
             }
             for reason in FAILURES:
@@ -187,8 +191,8 @@ def paired_rows(entries: Sequence[Entry], against: Sequence[str]) -> list[dict]:
                 common = sorted(set(_complete_states(e, cell)) & set(_complete_states(ref, cell)))
                 if not common:
                     continue
-                a = successes_per_state(_won(e), e.draws, common)
-                b = successes_per_state(_won(ref), ref.draws, common)
+                a = successes_per_state(e.won, e.draws, common)
+                b = successes_per_state(ref.won, ref.draws, common)
                 diff, interval = paired_ratio_difference(a, b)
                 ci = round_interval(interval)
                 rows.append(
@@ -198,8 +202,8 @@ def paired_rows(entries: Sequence[Entry], against: Sequence[str]) -> list[dict]:
                         "scene": cell[0],
                         "materials": cell[1],
                         "states": len(common),
-                        "success_rate": round4(sum(y for y, _ in a) / sum(x for _, x in a)),
-                        "against_success_rate": round4(sum(y for y, _ in b) / sum(x for _, x in b)),
+                        "success_rate": round4(_rate(a)),
+                        "against_success_rate": round4(_rate(b)),
                         "difference": round4(diff),
                         "difference_ci95": ci,
                         "significant": excludes_zero(ci),
