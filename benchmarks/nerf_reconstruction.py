@@ -18,9 +18,17 @@ per-pixel noise of 0.002 (about 0.3% of the prior's value); `--prior-weights` ta
 network's weights. Rows say which prior the rank loss used (the weights file's name,
 "stand-in", or "none").
 
-    python -m benchmarks.nerf_reconstruction --source env --scenes 2 --budget 30
-    python -m benchmarks.nerf_reconstruction --source synthetic --scenes 2 --budget 30
-    python -m benchmarks.nerf_reconstruction --budget 1000 --max-steps 300 --arm-speed 0.1
+Each finished (preset, scene) is appended to ``<out>_scenes.jsonl`` at once, with the run's
+setting (sizes, threads, prior, machine, the preset's config digest); ``--resume`` continues an
+interrupted run from that file, skipping the scenes it holds, and refuses one made otherwise.
+
+    python -m benchmarks.nerf_reconstruction --source env --scenes 2 --budget 30 --out runs/rec.json
+    python -m benchmarks.nerf_reconstruction --source synthetic --scenes 2 --budget 30 \
+        --out runs/rec_synthetic.json
+    python -m benchmarks.nerf_reconstruction --budget 1000 --max-steps 300 --arm-speed 0.1 \
+        --out runs/rec_online.json
+    python -m benchmarks.nerf_reconstruction --source env --scenes 4 --budget 30 \
+        --out runs/rec.json --resume  # two more scenes per row beside the first command's
 """
 
 from __future__ import annotations
@@ -45,6 +53,8 @@ from rgbgrasp_agent.reconstruction.nerf import (
     load_shipped_prior,
     shipped_prior_path,
 )
+from rgbgrasp_env.protocol.records import machine_description, reopen_jsonl
+from rgbgrasp_task.config_record import config_record, record_sha256
 from rgbgrasp_task.depth_metrics import chamfer, workspace_pixels
 from rgbgrasp_task.frames import backproject
 from rgbgrasp_task.options import parse_options, replace_nested
@@ -53,6 +63,12 @@ from rgbgrasp_task.workspace import Workspace
 
 CROP_TOLERANCE_M = 0.005
 """Growth of the workspace when the clouds are compared (see `evaluate`)."""
+
+SCENE_KEY = ("preset", "scene", "materials", "trajectory", "seed")
+"""The fields that name one line of ``<out>_scenes.jsonl``: one preset trained on one scene."""
+
+MEASURES = ("depth_rmse_m", "train_s", "after_last_view_s", "steps", "chamfer_m", "within_5mm")
+"""The per-scene figures a row averages."""
 
 
 def stand_in_prior(depth_by_image: dict[bytes, np.ndarray], seed: int):
@@ -162,6 +178,77 @@ def evaluate(
     return {"depth_rmse_m": rmse, "points": int(len(cloud)), **pc}
 
 
+def _key(line: dict) -> tuple:
+    return tuple(line[k] for k in SCENE_KEY)
+
+
+def held_scenes(
+    path: Path, resume: bool, setting: dict, digests: dict[str, str]
+) -> dict[tuple, dict]:
+    """The lines of `path` by `SCENE_KEY`, to be skipped (with `resume`); SystemExit when it
+    holds lines and `resume` is off, or lines made in another setting or, for a preset of this
+    run, with another config (they would be averaged with this run's)."""
+    lines = reopen_jsonl(path)
+    if not lines:
+        return {}
+    if not resume:
+        raise SystemExit(
+            f"{path} already holds {len(lines)} scenes: add --resume to continue them, or name "
+            "another --out"
+        )
+    for line in lines:
+        old = line.get("setting", {})
+        differ = [f"{k}: {old.get(k)!r} -> {v!r}" for k, v in setting.items() if old.get(k) != v]
+        if differ:
+            raise SystemExit(
+                f"{path} was made in another setting ({'; '.join(differ)}); --resume refused: "
+                "name another --out"
+            )
+        if line["preset"] in digests and line.get("config_sha256") != digests[line["preset"]]:
+            raise SystemExit(
+                f"{path}: preset {line['preset']} was built otherwise (its config digest "
+                "differs: changed code or --nerf/--budget); --resume refused: name another --out"
+            )
+    return {_key(line): line for line in lines}
+
+
+def summary_rows(held: dict[tuple, dict], args: argparse.Namespace) -> list[dict]:
+    """One row per (preset, scene kind, materials, trajectory) of this run: the means of its
+    scenes' figures (`MEASURES`), and depth RMSE against instant-ngp's on the same scenes when
+    that preset ran too."""
+    rows = []
+    for kind in args.kinds.split(","):
+        for materials in args.materials.split(","):
+            for traj in args.trajectories.split(","):
+                for name in args.presets.split(","):
+                    ms = [
+                        held[key]
+                        for seed in range(args.scenes)
+                        if (key := (name, kind, materials, traj, seed)) in held
+                    ]
+                    means = {m: float(np.mean([x[m] for x in ms])) for m in MEASURES}
+                    rows.append(
+                        {
+                            "preset": name,
+                            "scene": kind,
+                            "materials": materials,
+                            "trajectory": traj,
+                            "scenes": len(ms),
+                            "source": args.source,
+                            "depth_rmse_m": means["depth_rmse_m"],
+                            "train_s": means["train_s"],
+                            "after_last_view_s": means["after_last_view_s"],
+                            "arm_speed_m_s": args.arm_speed,
+                            "steps": means["steps"],
+                            "chamfer_m": means["chamfer_m"],
+                            "within_5mm": means["within_5mm"],
+                            "prior": ms[0]["prior"],
+                            "depth_estimate": args.depth_estimate,
+                        }
+                    )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -216,6 +303,11 @@ def main() -> None:
         "by rgbgrasp_agent.depth_prior.export) instead of the shipped ones",
     )
     ap.add_argument("--out", default=str(RESULTS_DIR / "reconstruction.json"))
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run whose scenes <out>_scenes.jsonl holds, skipping them",
+    )
     args = ap.parse_args()
     if args.prior_weights is not None and args.prior != "learned":
         ap.error("--prior-weights is the learned prior's; drop it with --prior stand-in")
@@ -239,12 +331,41 @@ def main() -> None:
             else load_depth_prior(args.prior_weights)
         )
 
-    rows, per_scene = [], []
+    setting = {
+        "source": args.source,
+        "height": args.height,
+        "width": args.width,
+        "stride": args.stride,
+        "threads": args.threads,
+        "depth_estimate": args.depth_estimate,
+        "arm_speed_m_s": args.arm_speed,
+        "max_steps": args.max_steps,
+        "prior": prior_label,
+        "torch": torch.__version__,
+        "machine": machine_description(),
+    }
+    configs = {}
+    for name in args.presets.split(","):
+        cfg = preset(name)
+        cfg = dataclasses.replace(
+            cfg, trainer=dataclasses.replace(cfg.trainer, time_budget_s=args.budget)
+        )
+        configs[name] = replace_nested(cfg, overrides)
+    digests = {name: record_sha256(config_record(cfg)) for name, cfg in configs.items()}
+    scenes_path = Path(args.out).with_name(Path(args.out).stem + "_scenes.jsonl")
+    held = held_scenes(scenes_path, args.resume, setting, digests)
+    if held:
+        print(f"{scenes_path}: {len(held)} scenes held, resuming", flush=True)
+
     for kind in args.kinds.split(","):
         for materials in args.materials.split(","):
             for traj in args.trajectories.split(","):
-                acc: dict[str, list[dict]] = {p: [] for p in args.presets.split(",")}
                 for seed in range(args.scenes):
+                    todo = [
+                        name for name in configs if (name, kind, materials, traj, seed) not in held
+                    ]
+                    if not todo:
+                        continue
                     if args.source == "env":
                         env_id = "RGBGrasp/Pile-v1" if kind == "pile" else "RGBGrasp/Packed-v1"
                         views, depth, ws = env_scene(
@@ -253,12 +374,8 @@ def main() -> None:
                     else:
                         views, depth, ws = synthetic_scene(seed, traj, (args.height, args.width))
                     lut = {views.rgb[i].tobytes(): depth[i] for i in range(views.num_views)}
-                    for name in acc:
-                        cfg = preset(name)
-                        cfg = dataclasses.replace(
-                            cfg, trainer=dataclasses.replace(cfg.trainer, time_budget_s=args.budget)
-                        )
-                        cfg = replace_nested(cfg, overrides)
+                    for name in todo:
+                        cfg = configs[name]
                         box = Box.around(ws, cfg.box_margin_m, cfg.box_below_m)
                         prior = None
                         if cfg.loss.rank_weight > 0 and args.prior == "learned":
@@ -276,7 +393,6 @@ def main() -> None:
                         m.update(
                             train_s=end - t0, after_last_view_s=end - last_view_at, steps=tr.step
                         )
-                        acc[name].append(m)
                         line = {
                             "preset": name,
                             "scene": kind,
@@ -284,31 +400,17 @@ def main() -> None:
                             "trajectory": traj,
                             "seed": seed,
                             **m,
+                            "prior": prior_label if cfg.loss.rank_weight > 0 else "none",
+                            "setting": setting,
+                            "config_sha256": digests[name],
                         }
-                        per_scene.append(line)
-                        print(json.dumps(line), flush=True)
-                for name, ms in acc.items():
-                    rows.append(
-                        {
-                            "preset": name,
-                            "scene": kind,
-                            "materials": materials,
-                            "trajectory": traj,
-                            "scenes": len(ms),
-                            "source": args.source,
-                            "depth_rmse_m": float(np.mean([m["depth_rmse_m"] for m in ms])),
-                            "train_s": float(np.mean([m["train_s"] for m in ms])),
-                            "after_last_view_s": float(
-                                np.mean([m["after_last_view_s"] for m in ms])
-                            ),
-                            "arm_speed_m_s": args.arm_speed,
-                            "steps": float(np.mean([m["steps"] for m in ms])),
-                            "chamfer_m": float(np.mean([m["chamfer_m"] for m in ms])),
-                            "within_5mm": float(np.mean([m["within_5mm"] for m in ms])),
-                            "prior": prior_label if preset(name).loss.rank_weight > 0 else "none",
-                            "depth_estimate": args.depth_estimate,
-                        }
-                    )
+                        with open(scenes_path, "a") as f:
+                            f.write(json.dumps(line) + "\n")
+                        held[_key(line)] = line
+                        shown = {k: v for k, v in line.items() if k != "setting"}
+                        print(json.dumps(shown), flush=True)
+
+    rows = summary_rows(held, args)
     ingp = {
         (r["scene"], r["materials"], r["trajectory"]): r
         for r in rows
@@ -319,9 +421,6 @@ def main() -> None:
         if base is not None:
             r["depth_rmse_vs_instant_ngp"] = r["depth_rmse_m"] / max(base["depth_rmse_m"], 1e-12)
     out = Path(args.out)
-    with open(out.with_name(out.stem + "_scenes.jsonl"), "w") as f:
-        for line in per_scene:
-            f.write(json.dumps(line) + "\n")
     path = write_results(
         out.stem,
         rows,
