@@ -214,8 +214,7 @@ def held_scenes(
 
 def summary_rows(held: dict[tuple, dict], args: argparse.Namespace) -> list[dict]:
     """One row per (preset, scene kind, materials, trajectory) of this run: the means of its
-    scenes' figures (`MEASURES`), and depth RMSE against instant-ngp's on the same scenes when
-    that preset ran too."""
+    scenes' figures (`MEASURES`) over the seeds below `args.scenes`."""
     rows = []
     for kind in args.kinds.split(","):
         for materials in args.materials.split(","):

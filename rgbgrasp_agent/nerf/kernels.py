@@ -88,7 +88,7 @@ def exclusive_build_dir(build_dir: Path, wait_s: float | None = None) -> Iterato
             if stale.exists():
                 warnings.warn(
                     f"rgbgrasp.nerf: removing {stale}, left by a build that did not finish "
-                    "(a killed process); building again",
+                    "(a killed process)",
                     RuntimeWarning,
                     stacklevel=3,
                 )
