@@ -14,6 +14,7 @@ from typing import Any, Literal
 import numpy as np
 
 from rgbgrasp_agent.reconstruction.base import check_views
+from rgbgrasp_task.options import replace_nested
 from rgbgrasp_task.point_cloud import PointCloudConfig, clean_point_cloud, fuse_depth_maps
 from rgbgrasp_task.workspace import WorkspaceLike
 
@@ -69,6 +70,8 @@ class SensorDepthReconstructor:
         view: for "single", "last" (the end of the trajectory), "top-down" (the view whose
             optical axis is closest to straight down) or an index.
         config: clean-up of the cloud.
+        **config_fields: fields of `config` replaced (`max_points=80000`, `seed=1`; the
+            command line's `--reconstructor-option seed=1`).
     """
 
     uses_ground_truth = False
@@ -78,11 +81,12 @@ class SensorDepthReconstructor:
         mode: Literal["single", "fused"] = "fused",
         view: int | Literal["last", "top-down"] = "last",
         config: PointCloudConfig | None = None,
+        **config_fields: Any,
     ) -> None:
         if mode not in ("single", "fused"):
             raise ValueError(f"mode must be 'single' or 'fused', got {mode!r}")
         self.mode, self.view = mode, view
-        self.config = config or PointCloudConfig()
+        self.config = replace_nested(config or PointCloudConfig(), config_fields)
 
     def reconstruct(self, obs: Mapping[str, np.ndarray]) -> DepthMapReconstruction:
         poses, k, depth = _views_and_depth(
@@ -107,13 +111,15 @@ class GroundTruthDepthReconstructor:
     can give, they are not a method.
 
     The default clean-up keeps every point (no outlier removal), as the grasping ceiling
-    benchmark (`benchmarks/studies/grasp_ceiling.py`) does.
+    benchmark (`benchmarks/studies/grasp_ceiling.py`) does; `**config_fields` replace fields of
+    it (`seed=1`: another subset of the points beyond `max_points`).
     """
 
     uses_ground_truth = True
 
-    def __init__(self, config: PointCloudConfig | None = None) -> None:
-        self.config = config or PointCloudConfig(outlier_neighbours=0)
+    def __init__(self, config: PointCloudConfig | None = None, **config_fields: Any) -> None:
+        default = PointCloudConfig(outlier_neighbours=0)
+        self.config = replace_nested(config or default, config_fields)
 
     def reconstruct(self, obs: Mapping[str, np.ndarray]) -> DepthMapReconstruction:
         poses, k, depth = _views_and_depth(

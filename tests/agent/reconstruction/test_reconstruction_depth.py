@@ -82,6 +82,24 @@ def test_invalid_pixels_give_no_points_and_the_cap_holds():
     assert np.all(cloud[:, 1] < 0.0 + 0.005)
 
 
+def test_a_clean_up_field_given_by_name_replaces_the_default_and_keeps_the_rest():
+    """`--reconstructor-option seed=1` reaches the cloud's clean-up: another subset beyond the
+    cap, the oracle still without outlier removal."""
+    obs, depth = _observation()
+    oracle = make_reconstructor("gt-depth", seed=1, max_points=300)
+    assert (oracle.config.seed, oracle.config.max_points) == (1, 300)
+    assert oracle.config.outlier_neighbours == 0
+    default = make_reconstructor("gt-depth", max_points=300)
+    obs = {**obs, "gt_depth": depth}
+    one = oracle.reconstruct(obs).point_cloud(WORKSPACE)
+    zero = default.reconstruct(obs).point_cloud(WORKSPACE)
+    assert len(one) == len(zero) == 300 and not np.array_equal(one, zero)
+    fused = make_reconstructor("rgbd-fused", config=PointCloudConfig(voxel_size_m=0.004), seed=2)
+    assert (fused.config.voxel_size_m, fused.config.seed) == (0.004, 2)
+    with pytest.raises(ValueError, match="PointCloudConfig has no field 'sed'"):
+        make_reconstructor("rgbd-single", sed=1)
+
+
 def test_gt_oracle_needs_gt_depth_and_is_marked_as_ground_truth():
     obs, depth = _observation()
     oracle = make_reconstructor("gt-depth")
