@@ -37,7 +37,8 @@ def make_reconstructor(
     built with `workspace` and `kwargs`.
 
     `make_reconstructor("nerf", workspace, config="instant-ngp", steps=200)` fits a NeRF per
-    observation; "rgbd-single", "rgbd-fused" and "gt-depth" take a `PointCloudConfig` as `config`.
+    observation; "rgbd-single", "rgbd-fused" and "gt-depth" take a `PointCloudConfig` as `config`,
+    or its fields by name (`make_reconstructor("gt-depth", seed=1)`).
     """
     reconstructor = RECONSTRUCTORS.make(name, workspace=workspace, **kwargs)
     if not callable(getattr(reconstructor, "reconstruct", None)):
