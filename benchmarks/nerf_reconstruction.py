@@ -53,7 +53,7 @@ from rgbgrasp_agent.reconstruction.nerf import (
     load_shipped_prior,
     shipped_prior_path,
 )
-from rgbgrasp_env.protocol.records import machine_description, reopen_jsonl
+from rgbgrasp_env.protocol.records import machine_description, read_jsonl, reopen_jsonl
 from rgbgrasp_task.config_record import config_record, record_sha256
 from rgbgrasp_task.depth_metrics import chamfer, workspace_pixels
 from rgbgrasp_task.frames import backproject
@@ -188,8 +188,9 @@ def held_scenes(
     """The lines of `path` by `SCENE_KEY`, to be skipped (with `resume`); SystemExit when it
     holds lines and `resume` is off, or lines made in another setting or, for a preset of this
     run, with another config (they would be averaged with this run's)."""
-    lines = reopen_jsonl(path)
+    lines = read_jsonl(path)
     if not lines:
+        reopen_jsonl(path)  # only a torn line, if any: dropped, so the first append stands alone
         return {}
     if not resume:
         raise SystemExit(
@@ -209,6 +210,7 @@ def held_scenes(
                 f"{path}: preset {line['preset']} was built otherwise (its config digest "
                 "differs: changed code or --nerf/--budget); --resume refused: name another --out"
             )
+    reopen_jsonl(path)  # accepted: a line a crash tore is dropped and its scene trained again
     return {_key(line): line for line in lines}
 
 
