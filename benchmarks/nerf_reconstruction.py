@@ -67,8 +67,21 @@ CROP_TOLERANCE_M = 0.005
 SCENE_KEY = ("preset", "scene", "materials", "trajectory", "seed")
 """The fields that name one line of ``<out>_scenes.jsonl``: one preset trained on one scene."""
 
-MEASURES = ("depth_rmse_m", "train_s", "after_last_view_s", "steps", "chamfer_m", "within_5mm")
-"""The per-scene figures a row averages."""
+MEASURES = (
+    "depth_rmse_m",
+    "train_s",
+    "after_last_view_s",
+    "steps",
+    "chamfer_m",
+    "within_5mm",
+    "objects_within_5mm",
+)
+"""The per-scene figures a row averages (a figure a scene line lacks, written before the figure
+existed, is averaged over the lines that have it)."""
+
+OBJECT_MIN_HEIGHT_M = 0.005
+"""Ground-truth points higher than this above the table top count as objects'
+(`objects_within_5mm`)."""
 
 
 def stand_in_prior(depth_by_image: dict[bytes, np.ndarray], seed: int):
@@ -143,7 +156,10 @@ def evaluate(
     model, views: Views, depth: np.ndarray, workspace, stride: int, estimate: str = "median"
 ) -> dict:
     """Depth RMSE over workspace pixels and the cloud's Chamfer / within-5 mm against the
-    ground-truth surface points, both from the `estimate` depth of the rays. The cloud is the
+    ground-truth surface points, both from the `estimate` depth of the rays, and the
+    within-5 mm share of the objects' points alone (`objects_within_5mm`: the points higher
+    than `OBJECT_MIN_HEIGHT_M` above the table, the rims and walls a hand can graze, which the
+    table's many points hide in `within_5mm`). The cloud is the
     agent's (`NerfReconstruction.point_cloud`, the clean-up every method shares) at pixel stride
     `stride`, cropped like the ground truth to the workspace grown by `CROP_TOLERANCE_M`: the
     rendered table top lies a fraction of a millimetre below z = 0, and an exact crop would
@@ -174,8 +190,15 @@ def evaluate(
     gt_cloud = crop(np.concatenate(gt_pts), workspace, margin=CROP_TOLERANCE_M)
     gt_cloud, _ = voxel_downsample(gt_cloud, 0.002)
     pc = chamfer(cloud, gt_cloud)
+    objects = gt_cloud[gt_cloud[:, 2] > Workspace.coerce(workspace).lower[2] + OBJECT_MIN_HEIGHT_M]
+    on_objects = chamfer(cloud, objects)["within_5mm"] if len(objects) else float("nan")
     rmse = float(np.sqrt(np.mean(err[mask] ** 2)))
-    return {"depth_rmse_m": rmse, "points": int(len(cloud)), **pc}
+    return {
+        "depth_rmse_m": rmse,
+        "points": int(len(cloud)),
+        **pc,
+        "objects_within_5mm": on_objects,
+    }
 
 
 def _key(line: dict) -> tuple:
@@ -227,7 +250,12 @@ def summary_rows(held: dict[tuple, dict], args: argparse.Namespace) -> list[dict
                         for seed in range(args.scenes)
                         if (key := (name, kind, materials, traj, seed)) in held
                     ]
-                    means = {m: float(np.mean([x[m] for x in ms])) for m in MEASURES}
+                    means = {
+                        m: float(np.mean(values))
+                        if (values := [x[m] for x in ms if m in x])
+                        else None
+                        for m in MEASURES
+                    }
                     rows.append(
                         {
                             "preset": name,
@@ -243,6 +271,7 @@ def summary_rows(held: dict[tuple, dict], args: argparse.Namespace) -> list[dict
                             "steps": means["steps"],
                             "chamfer_m": means["chamfer_m"],
                             "within_5mm": means["within_5mm"],
+                            "objects_within_5mm": means["objects_within_5mm"],
                             "prior": ms[0]["prior"],
                             "depth_estimate": args.depth_estimate,
                         }

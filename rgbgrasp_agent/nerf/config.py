@@ -92,6 +92,13 @@ class LossConfig:
 class TrainerConfig:
     """Optimisation."""
 
+    settings_before_they_existed: ClassVar[dict[str, Any]] = {
+        "off_table_focus_fraction": 0.0,
+        "off_table_color_threshold": 0.02,
+    }
+    """Settings added since fits were first cached, at the values that do what the code did
+    before (`fit_cache.config_key_text` leaves them out of a fit's key there)."""
+
     steps: int = 300
     """Steps of one ``fit`` (an online trainer takes as many as asked between views)."""
     rays_per_batch: int = 2048
@@ -121,6 +128,20 @@ class TrainerConfig:
     was left at 7 such failures replayed, but over 15 clutter rounds paired with uniform ones
     the later grasps closed on nothing as often (25% against 18% for `rgbgrasp`) and the first
     warm attempt's depth RMSE rose by 1-10% (`rgbgrasp`) and 20-60% (`instant-ngp`)."""
+    off_table_focus_fraction: float = 0.0
+    """This fraction of each batch's random rays is drawn from the pixels that show something
+    above the table top (`Box.ground_z`): where a pixel's colour disagrees with what the other
+    views show at the point its ray would meet the table (plane parallax, no depth needed),
+    the ray ends on material above it. Objects fill a fifth of the box pixels; uniform rays
+    spend the rest on the known table. 0 (the default): uniform rays; no effect without a
+    ground plane."""
+    off_table_color_threshold: float = 0.02
+    """With `off_table_focus_fraction`: the median, over the other views that see the ray's
+    table point, of the pixel's colour distance (0-1 scale, mean over RGB) from the colours
+    around that point there, above which a pixel counts as off the table (then grown by one
+    pixel). Measured on four env scenes (approach, 12 views at 320 x 240): 74-82 % of the
+    pixels it flags show objects (7-9 % of all box pixels do), and it flags 52-84 % of the
+    objects' pixels."""
     change_threshold: float = 0.15
     """Mean absolute colour difference (0-1 scale) above which a pixel counts as changed."""
     change_stride: int = 4

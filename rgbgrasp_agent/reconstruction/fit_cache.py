@@ -66,14 +66,14 @@ def fit_key(
 def config_key_text(config: Any) -> str:
     """The text of `config` a fit's key holds: its repr, without the settings its class names in
     `settings_before_they_existed` (`rgbgrasp_task.config_record`) where they are at what the
-    code did before they existed. So a fit made before a setting was added keeps its key for a
-    config that asks for what it got (`NerfConfig(mlp_backend="torch")`), and the key of any
-    other value is another one."""
-    before = getattr(type(config), "settings_before_they_existed", None)
-    if not before or not dataclasses.is_dataclass(config):
+    code did before they existed, in it and in the configs it holds (`TrainerConfig`'s). So a
+    fit made before a setting was added keeps its key for a config that asks for what it got
+    (`NerfConfig(mlp_backend="torch")`), and the key of any other value is another one."""
+    if not dataclasses.is_dataclass(config) or isinstance(config, type):
         return repr(config)
+    before = getattr(type(config), "settings_before_they_existed", None) or {}
     shown = [
-        f"{f.name}={getattr(config, f.name)!r}"
+        f"{f.name}={config_key_text(getattr(config, f.name))}"
         for f in dataclasses.fields(config)
         if f.repr and not (f.name in before and getattr(config, f.name) == before[f.name])
     ]

@@ -223,6 +223,51 @@ def test_warm_start_draws_rays_where_the_scene_changed(workspace):
         NerfTrainer(bad, nerf_box)
 
 
+def test_off_table_focus_draws_part_of_every_batch_from_pixels_above_the_table(workspace):
+    """With `off_table_focus_fraction`, the pool holds pixels whose colour the other views
+    contradict at the table point of their ray: mostly the box standing on the textured table,
+    most of it; that share of a batch's random rays comes from the pool; at 0 (or without a
+    ground plane) the pool stays empty; shares outside [0, 1] are named."""
+    from rgbgrasp_agent.nerf import synthetic
+
+    h, w = 96, 128
+    k = synthetic.intrinsics(w, h, fov_y_deg=52)
+    poses = synthetic.circle(np.array([0.45, 0.0, 0.0]), 8, 180, radius=0.2, height=0.6)
+    box = synthetic.SceneBox((0.45, 0.0, 0.04), (0.04, 0.04, 0.04), 0.3, (0.85, 0.1, 0.1))
+    views, depth = synthetic.render_views(synthetic.Scene(boxes=(box,)), poses, k, h, w)
+    on_box = np.zeros(depth.shape, bool)
+    for i, pose in enumerate(views.cam2world_cv):
+        rows, cols = np.mgrid[0:h, 0:w]
+        ray = np.stack([(cols - k[0, 2]) / k[0, 0], (rows - k[1, 2]) / k[1, 1], np.ones((h, w))])
+        height = pose[2, :3] @ (ray * depth[i]).reshape(3, -1) + pose[2, 3]
+        on_box[i] = height.reshape(h, w) > 0.005
+    nerf_box = Box.around(workspace)
+    cfg = _small("rgbgrasp-no-rank", rays=400, off_table_focus_fraction=0.5)
+    tr = NerfTrainer(cfg, nerf_box)
+    tr.add_views(views)
+    v, r, c = tr._off_table_pixels.numpy().T
+    bv, br, bc = tr._box_pixels.numpy().T
+    precision, recall = on_box[v, r, c].mean(), on_box[v, r, c].sum() / on_box[bv, br, bc].sum()
+    share = on_box[bv, br, bc].mean()
+    print(f"pool {len(v)}: {precision:.2f} on the box ({share:.2f} of all), {recall:.2f} of it")
+    assert precision > 3 * share and recall > 0.5
+    sv, sr, sc = tr._sample_batch()["pixels"].numpy().T
+    pool = set(zip(v.tolist(), r.tolist(), c.tolist(), strict=True))
+    drawn = [p in pool for p in zip(sv.tolist(), sr.tolist(), sc.tolist(), strict=True)]
+    assert len(sv) == 400 and np.mean(drawn) >= 0.5
+
+    no_ground = Box(nerf_box.lower, nerf_box.upper)
+    for off in (NerfTrainer(_small("rgbgrasp-no-rank"), nerf_box), NerfTrainer(cfg, no_ground)):
+        off.add_views(views)
+        assert len(off._off_table_pixels) == 0
+    for fields, name in (
+        ({"off_table_focus_fraction": 1.5}, "off_table_focus_fraction"),
+        ({"off_table_focus_fraction": 0.6, "change_focus_fraction": 0.6}, "must not exceed 1"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            NerfTrainer(_small("rgbgrasp-no-rank", **fields), nerf_box)
+
+
 def test_nan_in_training_is_a_clear_error(plane_scene_views, workspace):
     views, _ = plane_scene_views
     tr = NerfTrainer(_small("rgbgrasp-no-rank", rays=64), Box.around(workspace))

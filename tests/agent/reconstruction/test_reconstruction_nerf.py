@@ -309,18 +309,27 @@ def test_a_fits_key_does_not_depend_on_torch_threads():
 
 def test_a_fit_made_before_a_setting_existed_keeps_its_key_for_what_it_got():
     """`NerfConfig.mlp_backend` was added with the fused kernel as its default; the fits made
-    before it ran PyTorch's layers and were keyed by a repr without it."""
+    before it ran PyTorch's layers and were keyed by a repr without it. Settings of the configs
+    it holds are left out alike (`TrainerConfig`'s off-table focus, added off)."""
     from rgbgrasp_agent.reconstruction.fit_cache import config_key_text, fit_key
 
     cfg = _tiny_config()
     torch_layers = dataclasses.replace(cfg, mlp_backend="torch")
     shown = repr(torch_layers)
     before = shown.replace(", mlp_backend='torch'", "")
-    assert before != shown and config_key_text(torch_layers) == before
-    assert config_key_text(cfg) == repr(cfg)  # any other value stays in the key
+    # the trainer's off-table focus came later still, off by default: left out of the key too
+    added = ", off_table_focus_fraction=0.0, off_table_color_threshold=0.02"
+    assert added in shown
+    assert before != shown and config_key_text(torch_layers) == before.replace(added, "")
+    assert config_key_text(cfg) == repr(cfg).replace(added, "")  # other values stay in the key
+    focused = dataclasses.replace(
+        cfg, trainer=dataclasses.replace(cfg.trainer, off_table_focus_fraction=0.5)
+    )
+    assert "off_table_focus_fraction=0.5" in config_key_text(focused)
     assert config_key_text("config") == "'config'"
     rgb, poses, k = np.zeros((1, 4, 4, 3), np.uint8), np.eye(4)[None], np.eye(3)
     assert fit_key(rgb, poses, k, torch_layers, 3, None) != fit_key(rgb, poses, k, cfg, 3, None)
+    assert fit_key(rgb, poses, k, focused, 3, None) != fit_key(rgb, poses, k, cfg, 3, None)
 
 
 def test_agreement_readouts_reach_the_agreeing_detector_as_other_readings(obs, tmp_path):
