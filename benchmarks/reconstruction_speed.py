@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.results_file import RESULTS_DIR, write_results
+from rgbgrasp_env.protocol.records import read_jsonl
 from rgbgrasp_env.protocol.statistics import paired_mean_difference, round4
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -84,8 +85,7 @@ def run_cell(
     ]
     env = {**os.environ, "PYTHONPATH": str(code)}
     subprocess.run(command, cwd=code, env=env, check=True, stdout=subprocess.DEVNULL)
-    with open(out.with_name(out.stem + "_scenes.jsonl")) as f:
-        return [json.loads(line) for line in f if line.strip()]
+    return read_jsonl(out.with_name(out.stem + "_scenes.jsonl"))
 
 
 def main() -> None:
@@ -101,8 +101,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.report_only:
-        with open(args.out / SCENES_FILE) as f:
-            scenes = [json.loads(line) for line in f if line.strip()]
+        scenes = read_jsonl(args.out / SCENES_FILE)
         logged = json.loads((args.out / "reconstruction_speed.json").read_text())
         reference = next((x["code"] for x in scenes if x["code"] != "working tree"), None)
         report(scenes, reference, scenes[0]["steps"], args.out, command=logged["command"])
