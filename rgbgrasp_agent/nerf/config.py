@@ -132,9 +132,10 @@ class TrainerConfig:
     """This fraction of each batch's random rays is drawn from the pixels that show something
     above the table top (`Box.ground_z`): where a pixel's colour disagrees with what the other
     views show at the point its ray would meet the table (plane parallax, no depth needed),
-    the ray ends on material above it. Objects fill a fifth of the box pixels; uniform rays
-    spend the rest on the known table. 0 (the default): uniform rays; no effect without a
-    ground plane."""
+    the ray ends on material above it. Objects fill 7-9 % of the box pixels of the env's
+    scenes; uniform rays spend the rest on the known table. 0 (the default): uniform rays; no
+    effect without a ground plane. Measured at 0.5 (`reconstruction_off_table.md`, 12 scenes):
+    the objects' points within 5 mm +0.02 (not significant), the depth RMSE +2.1 mm: off."""
     off_table_color_threshold: float = 0.02
     """With `off_table_focus_fraction`: the median, over the other views that see the ray's
     table point, of the pixel's colour distance (0-1 scale, mean over RGB) from the colours

@@ -240,7 +240,7 @@ class NerfTrainer:
         local_min = -pool(-channels_first, 3, 1, 1).permute(0, 2, 3, 1).reshape(-1, 3)
         world2cam = torch.linalg.inv(self._poses)  # (V, 4, 4)
         ground = self._ground_pixels  # rays that meet the table inside the box
-        found = [torch.zeros_like(ground[:0])]
+        found = [torch.zeros_like(ground[:0])]  # one view alone has nothing to compare with
         for i in range(self.num_views if self.num_views > 1 else 0):
             mine = ground[ground[:, 0] == i]
             _, vv, uu = mine.unbind(-1)
@@ -255,9 +255,8 @@ class NerfTrainer:
             seen = (p[..., 2] > 1e-6) & (u > -0.5) & (u < w - 0.5) & (v > -0.5) & (v < h - 0.5)
             seen[i] = False  # not compared with itself
             view = torch.arange(self.num_views, device=self.device)[:, None]
-            flat = (view * h + v.round().long().clamp(0, h - 1)) * w + u.round().long().clamp(
-                0, w - 1
-            )
+            row, col = v.round().long().clamp(0, h - 1), u.round().long().clamp(0, w - 1)
+            flat = (view * h + row) * w + col  # (V, M) into the (V * H * W, 3) colour ranges
             colour = self._rgb[i, vv, uu]  # (M, 3)
             outside = (colour - local_max[flat]).clamp_min(0) + (
                 local_min[flat] - colour
