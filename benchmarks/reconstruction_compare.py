@@ -10,7 +10,7 @@ setting (machine, threads, sizes, prior, torch: `nerf_reconstruction`'s `setting
 seconds and depths would not compare; their presets' configs may differ, which is the point.
 
     python -m benchmarks.reconstruction_compare runs/rec_a_scenes.jsonl runs/rec_b_scenes.jsonl \\
-        --labels default off-table --name reconstruction_off_table
+        --labels default off-table --out-dir runs/compare --name off_table
 """
 
 from __future__ import annotations
@@ -153,14 +153,18 @@ def markdown_rows(rows: Sequence[Mapping]) -> list[dict]:
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
         "scenes", nargs="+", type=Path, help="scenes files, the baseline's first (two at least)"
     )
     parser.add_argument("--labels", nargs="+", default=None, help="one name per file")
-    parser.add_argument("--name", default="reconstruction_compare", help="results file stem")
-    parser.add_argument("--out-dir", type=Path, default=RESULTS_DIR)
+    parser.add_argument(
+        "--name", default="reconstruction_compare", help="stem of the <name>.json / .md written"
+    )
+    parser.add_argument(
+        "--out-dir", type=Path, default=RESULTS_DIR, help="where they go (benchmarks/results)"
+    )
     args = parser.parse_args(argv)
     if len(args.scenes) < 2:
         parser.error("give a baseline's scenes file and at least one variant's")

@@ -11,7 +11,8 @@ agent's paired difference from the ceiling (`statistics.paired_ratio_difference`
 all of them decided.
 
     python -m benchmarks.studies.ceiling_draws
-    python -m benchmarks.studies.ceiling_draws --ceiling gt-depth-retry gt-depth-retry-cloud-seed-1
+    python -m benchmarks.studies.ceiling_draws --out-dir runs/ceiling \\
+        --ceiling gt-depth-retry gt-depth-retry-cloud-seed-1
 """
 
 from __future__ import annotations
@@ -96,15 +97,19 @@ def pooled_rows(
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--run-dir", type=Path, default=RUN_DIR)
+    parser.add_argument(
+        "--run-dir", type=Path, default=RUN_DIR, help="the decision benchmark's run directory"
+    )
     parser.add_argument("--agent", nargs="+", default=list(AGENT_DRAWS), help="agent's draws")
     parser.add_argument(
         "--ceiling", nargs="+", default=list(CEILING_DRAWS), help="the ceiling's draws"
     )
-    parser.add_argument("--out-dir", type=Path, default=RESULTS_DIR)
-    parser.add_argument("--name", default="decision_ceiling_draws")
+    parser.add_argument(
+        "--out-dir", type=Path, default=RESULTS_DIR, help="where the tables go (benchmarks/results)"
+    )
+    parser.add_argument("--name", default="decision_ceiling_draws", help="stem of the tables")
     args = parser.parse_args(argv)
     lines = read_jsonl(args.run_dir / "decisions.jsonl")
     if not lines:
