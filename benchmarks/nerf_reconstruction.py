@@ -201,7 +201,8 @@ def evaluate(
     }
 
 
-def _key(line: dict) -> tuple:
+def scene_key(line: dict) -> tuple:
+    """The `SCENE_KEY` values of a scene line: which preset trained on which scene."""
     return tuple(line[k] for k in SCENE_KEY)
 
 
@@ -234,7 +235,7 @@ def held_scenes(
                 "differs: changed code or --nerf/--budget); --resume refused: name another --out"
             )
     reopen_jsonl(path)  # accepted: a line a crash tore is dropped and its scene trained again
-    return {_key(line): line for line in lines}
+    return {scene_key(line): line for line in lines}
 
 
 def summary_rows(held: dict[tuple, dict], args: argparse.Namespace) -> list[dict]:
@@ -436,7 +437,7 @@ def main() -> None:
                         }
                         with open(scenes_path, "a") as f:
                             f.write(json.dumps(line) + "\n")
-                        held[_key(line)] = line
+                        held[scene_key(line)] = line
                         shown = {k: v for k, v in line.items() if k != "setting"}
                         print(json.dumps(shown), flush=True)
 

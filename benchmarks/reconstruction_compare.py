@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.nerf_reconstruction import SCENE_KEY
+from benchmarks.nerf_reconstruction import scene_key
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol.records import read_jsonl
 from rgbgrasp_env.protocol.statistics import paired_mean_difference
@@ -33,20 +33,16 @@ ALL = "all"
 """The row over every cell's scenes."""
 
 
-def _key(line: Mapping) -> tuple:
-    return tuple(line[k] for k in SCENE_KEY)
-
-
 def _round(value: float | None, digits: int = 6) -> float | None:
     return None if value is None else round(float(value), digits)
 
 
 def load_run(path: Path) -> dict[tuple, dict]:
-    """A run's scene lines by `SCENE_KEY`; SystemExit naming the file when it holds none."""
+    """A run's scene lines by `scene_key`; SystemExit naming the file when it holds none."""
     lines = read_jsonl(path)
     if not lines:
         raise SystemExit(f"{path}: no scene lines (a nerf_reconstruction <out>_scenes.jsonl?)")
-    return {_key(line): line for line in lines}
+    return {scene_key(line): line for line in lines}
 
 
 def check_settings(runs: Mapping[str, Mapping[tuple, dict]]) -> None:

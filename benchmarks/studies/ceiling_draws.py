@@ -21,6 +21,7 @@ import argparse
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from benchmarks.decision_draws import successes_per_state
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol.decision_states import ALL, in_cell
 from rgbgrasp_env.protocol.records import read_jsonl
@@ -50,10 +51,6 @@ CEILING_DRAWS = (
 """The ceiling as built now, with the cap's subsets of seeds 0 to 3."""
 
 
-def _successes(won: set, draws: Sequence[str], states: Sequence[str]) -> list[tuple[int, int]]:
-    return [(sum((d, s) in won for d in draws), len(draws)) for s in states]
-
-
 def pooled_rows(
     lines: Sequence[Mapping], agent: Sequence[str], ceiling: Sequence[str]
 ) -> list[dict]:
@@ -75,7 +72,7 @@ def pooled_rows(
             continue
         row = {"scene": cell[0], "materials": cell[1], "states": len(states)}
         for name, draws in (("agent", agent), ("ceiling", ceiling)):
-            pairs = _successes(won, draws, states)
+            pairs = successes_per_state(won, draws, states)
             row[f"{name}_draws"] = len(draws)
             row[f"{name}_success_rate"] = round4(
                 sum(y for y, _ in pairs) / sum(n for _, n in pairs)
@@ -84,10 +81,11 @@ def pooled_rows(
                 ratio_ci95([y for y, _ in pairs], [n for _, n in pairs])
             )
             row[f"{name}_success_rate_per_draw"] = [
-                round4(sum(y for y, _ in _successes(won, [d], states)) / len(states)) for d in draws
+                round4(sum(y for y, _ in successes_per_state(won, [d], states)) / len(states))
+                for d in draws
             ]
         diff, interval = paired_ratio_difference(
-            _successes(won, agent, states), _successes(won, ceiling, states)
+            successes_per_state(won, agent, states), successes_per_state(won, ceiling, states)
         )
         row["difference"] = round4(diff)
         row["difference_ci95"] = round_interval(interval)
