@@ -98,6 +98,7 @@ class _Handler:
     def on_event(self, kind: str, payload: dict) -> None:
         if kind == "attempt":
             self.log.attempt(payload)
+            self.progress.attempt(payload)
 
     def on_done(self, key: RoundKey, line: dict) -> None:
         self.log.commit(line)

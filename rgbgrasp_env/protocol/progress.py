@@ -18,9 +18,13 @@ class Progress:
 
     `parallel` is how many rounds run at once. With `methods` (the method of each round to
     run), the time left is the rounds still to run, each at the mean seconds of the finished
-    rounds of its method (committed ones included), a method with none yet at the slowest
-    method's mean, over `parallel`: a NeRF method's rounds take 30x a depth method's, and an
-    estimate over all rounds alike said 191 s with 525 s to go. Without `methods`, every round
+    rounds of its method (committed ones included), over `parallel`: a NeRF method's rounds
+    take 30x a depth method's, and an estimate over all rounds alike said 191 s with 525 s to
+    go. A method with no finished round yet but finished attempts (`attempt`: the workers send
+    each attempt's line as it ends) counts at its mean attempt's seconds times the mean
+    attempts of a finished round: pricing it at the slowest finished method's mean said 114 s
+    with 580 s to go while RGBGrasp's first rounds ran behind three depth methods'. A method
+    with neither counts at the slowest method's mean. Without `methods`, every round
     counts alike; when one finishes, the others are on average half-way through theirs, and
     the estimate counts that work, so it is not twice too high early with two workers. The bar
     shows only on a terminal (`disable=None`); the line per round is always printed.
@@ -44,6 +48,7 @@ class Progress:
         self.start = time.perf_counter()
         self.to_run = Counter(methods) if methods is not None else None
         self.seconds: dict[str, list[float]] = {}
+        self.attempt_seconds: dict[str, list[float]] = {}
         for r in before:
             if r.get("wall_s") is not None and "method" in r:
                 self.seconds.setdefault(r["method"], []).append(float(r["wall_s"]))
@@ -63,6 +68,11 @@ class Progress:
         if self.to_run is not None and self.seconds:
             means = {m: sum(t) / len(t) for m, t in self.seconds.items()}
             slowest = max(means.values())
+            rounds = self.done_before + self.done
+            attempts_per_round = self.attempts / rounds if rounds else 0.0
+            for m, t in self.attempt_seconds.items():
+                if m not in means and attempts_per_round > 0:
+                    means[m] = sum(t) / len(t) * attempts_per_round
             work = sum(n * means.get(m, slowest) for m, n in self.to_run.items() if n > 0)
             return work / self.parallel
         in_flight = min(self.parallel - 1, self.total - self.done)
@@ -72,6 +82,13 @@ class Progress:
     def rates(self) -> tuple[float, float]:
         """Running (SR, DR) over every committed round."""
         return self.successes / max(self.attempts, 1), self.removed / max(self.objects, 1)
+
+    def attempt(self, line: dict) -> None:
+        """An attempt ended (its line, with the seconds of its parts under "timing")."""
+        timing = line.get("timing")
+        if timing and "method" in line:
+            seconds = sum(float(s) for s in timing.values() if s is not None)
+            self.attempt_seconds.setdefault(line["method"], []).append(seconds)
 
     def round(self, line: dict) -> None:
         """A round was committed: count it, print its line, move the bar."""
