@@ -84,6 +84,7 @@ from rgbgrasp_env.protocol.run_dir import (
     policy_record_changes,
     policy_records,
     session_record,
+    stored_policy_records,
 )
 from rgbgrasp_env.protocol.statistics import (
     excludes_zero,
@@ -596,7 +597,9 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
     )
     write_results(
         f"{RESULTS_NAME}_fits",
-        decision_draws.pooled_rows(lines, specs, cells, REFERENCES, chosen),
+        decision_draws.pooled_rows(
+            lines, specs, cells, REFERENCES, chosen, stored_policy_records(run_dir)
+        ),
         "Decision-level benchmark: configurations pooled over their NeRF fits",
         results,
         decision_draws.NOTES,

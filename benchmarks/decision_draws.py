@@ -5,16 +5,21 @@ the machine that trained it): on the benchmark's 144 states the default agent su
 with trainer seed 0 and 0.69 with seed 1 on one machine, as far apart as any lever. So a
 variant that trains its own fits is judged over several fits, not on one.
 
-Two variants are draws of one configuration when their specs (`variants.json`) differ only in
-`trainer.seed`, `fit_cache` and `mlp_backend` among the reconstructor options (where a fit is
-stored changes nothing it decides; the MLP backend computes the same function in another
-summation order, so its fits differ as another machine's do); variants on the same fits are one
-draw (`same_fits`: they load them from
-one fit cache, or each trained them with the same options on the same machine). A
+Two variants are draws of one configuration when their policies as built (the records of the
+run's `policies.json`, defaults included) differ only in `DRAW_RECORD_PATHS`: the trainer's seed
+and the MLP backend of a NeRF reconstructor (the backend computes the same function in another
+summation order, so its fits differ as another machine's do), the seed with which a depth
+reconstructor keeps a capped cloud's points (ground truth's draws). Records, not the options a
+spec names: an option named at what was the default when another variant ran is the same
+configuration. A run without records compares the specs (`variants.json`) instead, by their
+options but `DRAW_OPTIONS` (where a fit is stored changes nothing it decides). Variants on the
+same fits are one draw (`same_fits`: they load them from one fit cache, or each trained them
+with the same options on the same machine, or their depth RMSE agrees to the bit). A
 configuration with two draws or more gets rows pooled over them: per state, the successes over
 its draws (y) of the draws made (x); the rate sum y / sum x with the states as the independent
-units (`statistics.ratio_ci95`); and paired differences against the references and the chosen
-variant's configuration on the states all their draws decided
+units (`statistics.ratio_ci95`); and paired differences against the references (pooled over
+their own draws where they have several) and the chosen variant's configuration on the states
+all their draws decided
 (`statistics.paired_ratio_difference`: the state's difficulty, shared by both, drops out).
 Where the reference has a draw on the same fits as each of the configuration's (a variant that
 only reads the default's fits otherwise), it is compared with those draws alone.
@@ -34,9 +39,17 @@ from rgbgrasp_env.protocol.statistics import (
     round4,
     round_interval,
 )
+from rgbgrasp_task.config_record import record_differences
 
-DRAW_OPTIONS = ("trainer.seed", "fit_cache", "mlp_backend")
+DRAW_OPTIONS = ("trainer.seed", "fit_cache", "mlp_backend", "seed")
 """Reconstructor options that make another draw of a configuration, not another one."""
+
+DRAW_RECORD_PATHS = (
+    "reconstructor.nerf_config.trainer.seed",
+    "reconstructor.nerf_config.mlp_backend",
+    "reconstructor.config.seed",
+)
+"""Where a built policy's record holds what `DRAW_OPTIONS` set (a fit cache is no part of it)."""
 
 
 NOT_FIT_OPTIONS = ("detector", "detector_options", "select")
@@ -62,6 +75,19 @@ def _options_key(
 def configuration_key(spec: Mapping[str, Any]) -> str:
     """What a variant's spec (`variants.json` entry) configures, without `DRAW_OPTIONS`."""
     return _options_key(spec, (), DRAW_OPTIONS)
+
+
+def same_configuration(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
+    """Whether two built policies' records (`policies.json`'s) differ at no path but
+    `DRAW_RECORD_PATHS`. A setting only one of them holds was added to the code after the
+    other was recorded: no difference, unless its class names another value for the time before
+    it existed (`record_differences`)."""
+    differences = record_differences(a, b, added=[]) + [
+        d  # its "-> (absent)" lines are b's added settings, judged by the first call
+        for d in record_differences(b, a, added=[])
+        if not d.endswith("-> (absent)")
+    ]
+    return all(d.split(":", 1)[0] in DRAW_RECORD_PATHS for d in differences)
 
 
 def fit_options(spec: Mapping[str, Any]) -> str:
@@ -95,14 +121,15 @@ def trained_on(lines: Sequence[Mapping]) -> str | None:
 
 def same_rmse(a: Sequence[Mapping], b: Sequence[Mapping]) -> bool:
     """Whether two variants' decision lines have a depth RMSE on some common state and the
-    same one to the bit on every such state: the same fits, read the same way."""
+    same one to the bit on every such state: the same fits, read the same way. Not where every
+    one is 0 (ground truth's, whatever subset of its cloud a draw keeps)."""
     rmse_a = {x["state"]: x.get("depth_rmse_m") for x in a}
     common = [
         (rmse_a[x["state"]], x.get("depth_rmse_m"))
         for x in b
         if x["state"] in rmse_a and x.get("depth_rmse_m") is not None
     ]
-    return bool(common) and all(p == q for p, q in common)
+    return bool(common) and all(p == q for p, q in common) and any(p for p, _ in common)
 
 
 def same_fits(
@@ -133,19 +160,46 @@ def _by_variant(lines: Sequence[Mapping]) -> dict[str, list[Mapping]]:
     return out
 
 
-def draw_groups(specs: Mapping[str, Mapping], lines: Sequence[Mapping]) -> dict[str, list[str]]:
+def _one_configuration(
+    a: str, b: str, specs: Mapping[str, Mapping], records: Mapping[str, Mapping]
+) -> bool:
+    """Whether variants `a` and `b` are draws of one configuration: by their built records
+    where both have one (`same_configuration`), else by their specs (`configuration_key`)."""
+    if a in records and b in records:
+        return same_configuration(records[a]["record"], records[b]["record"])
+    return configuration_key(specs[a]) == configuration_key(specs[b])
+
+
+def draw_groups(
+    specs: Mapping[str, Mapping],
+    lines: Sequence[Mapping],
+    records: Mapping[str, Mapping] | None = None,
+) -> dict[str, list[str]]:
     """{name of a configuration's first variant: its variants that are distinct draws (no two
     on the same fits)}, for the configurations with at least two, in the order the variants
-    first decided."""
+    first decided. `records`: the run's `policies.json` ({variant: {"record", ...}})."""
+    records = records or {}
     by_variant = {v: x for v, x in _by_variant(lines).items() if v in specs}
-    groups: dict[str, list[str]] = {}
+    configurations: list[list[str]] = []  # all variants of each, the first decided first
     for name in by_variant:
-        draws = groups.setdefault(configuration_key(specs[name]), [])
-        if not any(
-            same_fits(specs[d], by_variant[d], specs[name], by_variant[name]) for d in draws
-        ):
-            draws.append(name)
-    return {draws[0]: draws for draws in groups.values() if len(draws) >= 2}
+        home = next(
+            (c for c in configurations if _one_configuration(c[0], name, specs, records)), None
+        )
+        if home is None:
+            configurations.append([name])
+        else:
+            home.append(name)
+    groups = {}
+    for variants in configurations:
+        draws: list[str] = []
+        for name in variants:
+            if not any(
+                same_fits(specs[d], by_variant[d], specs[name], by_variant[name]) for d in draws
+            ):
+                draws.append(name)
+        if len(draws) >= 2:
+            groups[draws[0]] = draws
+    return groups
 
 
 def matching_draws(
@@ -184,14 +238,19 @@ def pooled_rows(
     cells: Sequence[tuple[str, str]],
     references: Sequence[str],
     chosen: str | None,
+    records: Mapping[str, Mapping] | None = None,
 ) -> list[dict]:
     """Per configuration with several draws, per cell and over all cells (scene and materials
     "all"): its pooled success rate with the 95 % interval over states, the rate of each draw,
-    and its paired difference from each reference variant (one draw each: they train no fit)
-    and from the chosen variant's configuration (pooled too, when it is not this one)."""
-    groups = draw_groups(specs, lines)
+    and its paired difference from each reference variant (pooled over its configuration's
+    draws where it has several, as ground truth's capped clouds are) and from the chosen
+    variant's configuration (pooled too, when it is not this one). `records`: as for
+    `draw_groups`."""
+    groups = draw_groups(specs, lines, records)
     chosen_group = next((g for g, draws in groups.items() if chosen in draws), None)
-    against: dict[str, list[str]] = {r: [r] for r in references}
+    against: dict[str, list[str]] = {
+        r: next((draws for draws in groups.values() if r in draws), [r]) for r in references
+    }
     if chosen_group is not None:
         against[chosen_group] = groups[chosen_group]
     by_variant = _by_variant(lines)
@@ -202,7 +261,7 @@ def pooled_rows(
     compared: dict[tuple[str, str], tuple[list[str], bool]] = {}
     for group, draws in groups.items():
         for reference, all_draws in against.items():
-            if reference == group or not all(r in decided for r in all_draws):
+            if set(all_draws) == set(draws) or not all(r in decided for r in all_draws):
                 continue
             matched = matching_draws(draws, all_draws, specs, by_variant)
             compared[(group, reference)] = (
@@ -261,15 +320,14 @@ def pooled_rows(
 
 
 NOTES = (
-    "Variants that are draws of one configuration (their specs in `variants.json` differ only "
-    "in the reconstructor's `trainer.seed`, `fit_cache` and `mlp_backend`; variants on the "
-    "same fits count "
-    "once), pooled (`benchmarks/decision_draws.py`): `fits` draws, `success_rate` = successes "
-    "over all their decisions on the `states` every draw decided, its 95 % interval with the "
-    "states as the units; `success_rate_per_fit` per draw, in the order of `draws`. "
-    "`difference` = success_rate - the reference's on the `paired_states` both decided, the "
-    "reference pooled over its `reference_draws`: its draws on the same fits as this "
-    "configuration's where it has one for each (`same_fits`: a difference free of the fits' "
-    "scatter), else all of them; with its 95 % interval "
+    "Variants that are draws of one configuration (built alike, `policies.json`, but for the "
+    "reconstructor's trainer seed and MLP backend, or a capped cloud's seed; variants on the "
+    "same fits count once), pooled (`benchmarks/decision_draws.py`): `fits` draws, "
+    "`success_rate` = successes over all their decisions on the `states` every draw decided, "
+    "its 95 % interval with the states as the units; `success_rate_per_fit` per draw, in the "
+    "order of `draws`. `difference` = success_rate - the reference's on the `paired_states` "
+    "both decided, the reference pooled over its `reference_draws`: its draws on the same fits "
+    "as this configuration's where it has one for each (`same_fits`: a difference free of the "
+    "fits' scatter), else all of them; with its 95 % interval "
     "(`statistics.paired_ratio_difference`); `significant` when it excludes 0."
 )

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import hashlib
+import importlib
 import json
 import sys
 from collections.abc import Mapping
@@ -75,13 +76,19 @@ def record_differences(
 
 
 def settings_before_they_existed(record: Mapping) -> Mapping[str, Any]:
-    """The `settings_before_they_existed` of the (imported) class a record names: for settings
-    added to a class whose default does something else than the code did before, what it did
-    before (``{"mlp_backend": "torch"}``); {} for any other record."""
+    """The `settings_before_they_existed` of the class a record names (its module imported if
+    it is not yet): for settings added to a class whose default does something else than the
+    code did before, what it did before (``{"mlp_backend": "torch"}``); {} for any other record
+    or a class that does not import."""
     path = record.get("class")
     if not isinstance(path, str):
         return {}
     module, _, name = path.rpartition(".")
+    if module not in sys.modules:
+        try:
+            importlib.import_module(module)
+        except Exception:  # noqa: BLE001 - a record of a class gone or elsewhere: nothing known
+            return {}
     cls = getattr(sys.modules.get(module), name, None)
     found = getattr(cls, "settings_before_they_existed", None)
     return found if isinstance(found, Mapping) else {}

@@ -252,6 +252,57 @@ def test_draws_of_one_configuration_are_pooled_over_their_fits():
     assert front["difference"] == pytest.approx(5 / 8 - 5 / 8, abs=1e-4)
 
 
+def test_draws_are_told_by_the_built_records_where_the_run_has_them():
+    from benchmarks.decision_draws import draw_groups, pooled_rows, same_configuration
+
+    def gt_record(seed: int, retry: int | None = 1024) -> dict:
+        detector = {"class": "rgbgrasp_agent.grasping.antipodal.config.AntipodalDetectorConfig"}
+        if retry is not None:  # None: recorded before the setting existed
+            detector["retry_contacts"] = retry
+        reconstructor = {"config": {"seed": seed, "max_points": 50000}}
+        return {"record": {"detector": {"config": detector}, "reconstructor": reconstructor}}
+
+    # The retry named in one spec, the default when the other ran; the first gt-depth ran before
+    # the retry existed (its class says it did nothing then: another configuration).
+    gt = {"method": "gt-depth"}
+    specs = {
+        "gt-depth": {"options": gt},
+        "gt-retry": {"options": {**gt, "detector_options": {"retry_contacts": 1024}}},
+        "gt-seed-1": {"options": {**gt, "reconstructor_options": {"seed": 1}}},
+        "gt-seed-2": {"options": {**gt, "reconstructor_options": {"seed": 2}}},
+        "rgbgrasp": _spec(),
+    }
+    records = {
+        "gt-depth": gt_record(0, retry=None),
+        "gt-retry": gt_record(0),
+        "gt-seed-1": gt_record(1),
+        "gt-seed-2": gt_record(2),
+    }
+    assert same_configuration(records["gt-retry"]["record"], records["gt-seed-1"]["record"])
+    assert not same_configuration(records["gt-depth"]["record"], records["gt-retry"]["record"])
+    outcomes = {"gt-depth": "ssss", "gt-retry": "sssf", "gt-seed-1": "ssss", "gt-seed-2": "ssfs",
+                "rgbgrasp": "sfff"}  # fmt: skip
+    rmse = {v: 0.0 for v in outcomes} | {"rgbgrasp": 0.004}
+    lines = [x if x["variant"] == "rgbgrasp" else {**x, "depth_rmse_m": 0.0}
+             for x in _lines(outcomes, rmse)]  # fmt: skip
+    # Ground truth's depth RMSE is 0 whatever its cloud: no sign of the same fits. By the specs
+    # alone the retry's seeds would pool with the first gt-depth, which lacks the retry.
+    assert draw_groups(specs, lines) == {"gt-depth": ["gt-depth", "gt-seed-1", "gt-seed-2"]}
+    assert draw_groups(specs, lines, records) == {
+        "gt-retry": ["gt-retry", "gt-seed-1", "gt-seed-2"]
+    }
+    # The pooled reference is compared with the first gt-depth, never with itself.
+    rows = pooled_rows(lines, specs, [("pile", "mixed")], ("gt-retry", "gt-depth"), None, records)
+    assert {(r["configuration"], r["reference"], r["scene"]) for r in rows} == {
+        ("gt-retry", "gt-depth", "pile"),
+        ("gt-retry", "gt-depth", "all"),
+    }
+    row = rows[0]
+    assert (row["fits"], row["states"], row["reference_draws"]) == (3, 4, "gt-depth")
+    assert row["success_rate"] == pytest.approx(10 / 12, abs=1e-4)
+    assert row["difference"] == pytest.approx(10 / 12 - 1, abs=1e-4)
+
+
 def test_same_fits_by_cache_by_machine_or_by_depth():
     from benchmarks.decision_draws import same_fits
 
