@@ -22,9 +22,10 @@ class Progress:
     take 30x a depth method's, and an estimate over all rounds alike said 191 s with 525 s to
     go. A method with no finished round yet but finished attempts (`attempt`: the workers send
     each attempt's line as it ends) counts at its mean attempt's seconds times the mean
-    attempts of a finished round: pricing it at the slowest finished method's mean said 114 s
-    with 580 s to go while RGBGrasp's first rounds ran behind three depth methods'. A method
-    with neither counts at the slowest method's mean. Without `methods`, every round
+    attempts of a finished round: priced at the slowest finished method's mean, RGBGrasp's
+    rounds in flight behind three depth methods' made the estimate 114 s with 580 s to go. A
+    method with neither counts at the slowest method's mean (a guess until its first attempt
+    ends). Without `methods`, every round
     counts alike; when one finishes, the others are on average half-way through theirs, and
     the estimate counts that work, so it is not twice too high early with two workers. The bar
     shows only on a terminal (`disable=None`); the line per round is always printed.
@@ -89,6 +90,8 @@ class Progress:
         if timing and "method" in line:
             seconds = sum(float(s) for s in timing.values() if s is not None)
             self.attempt_seconds.setdefault(line["method"], []).append(seconds)
+            if self.done:
+                self._postfix()  # the bar's time left, between the rounds' lines
 
     def round(self, line: dict) -> None:
         """A round was committed: count it, print its line, move the bar."""
