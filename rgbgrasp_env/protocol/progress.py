@@ -85,10 +85,11 @@ class Progress:
         return self.successes / max(self.attempts, 1), self.removed / max(self.objects, 1)
 
     def attempt(self, line: dict) -> None:
-        """An attempt ended (its line, with the seconds of its parts under "timing")."""
+        """An attempt ended (its line, with the seconds of its parts under "timing" as
+        "<part>_s"; other entries there, such as a reused fit's flag, are no seconds)."""
         timing = line.get("timing")
         if timing and "method" in line:
-            seconds = sum(float(s) for s in timing.values() if s is not None)
+            seconds = sum(float(v) for k, v in timing.items() if k.endswith("_s") and v is not None)
             self.attempt_seconds.setdefault(line["method"], []).append(seconds)
             if self.done:
                 self._postfix()  # the bar's time left, between the rounds' lines

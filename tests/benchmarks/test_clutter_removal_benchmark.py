@@ -172,7 +172,9 @@ def test_time_left_counts_the_rounds_in_flight():
     # An unseen method whose attempts have ended counts at its attempts' seconds times the
     # finished rounds' mean attempts (1.5 here), not at the slowest method's round.
     by_method.attempt({"method": "new", "timing": {"reconstruct_s": 150.0, "grasp_s": 10.0}})
-    by_method.attempt({"method": "new", "timing": {"reconstruct_s": 190.0, "grasp_s": 10.0}})
+    by_method.attempt(
+        {"method": "new", "timing": {"reconstruct_s": 190.0, "grasp_s": 10.0, "reused": 1.0}}
+    )
     by_method.attempt({"method": "nerf", "timing": {"reconstruct_s": 1000.0}})  # has rounds
     assert math.isclose(by_method.seconds_left(62.0), (60.0 + 180.0 * 1.5) / 2)
     for p in (progress, serial, resumed, by_method):
