@@ -86,13 +86,28 @@ class Progress:
 
     def attempt(self, line: dict) -> None:
         """An attempt ended (its line, with the seconds of its parts under "timing" as
-        "<part>_s"; other entries there, such as a reused fit's flag, are no seconds)."""
+        "<part>_s"; other entries there, such as a reused fit's flag, are no seconds). The first
+        attempt of a method with no finished round prints a line with the time left it gives:
+        until then the estimate priced that method's rounds at another method's, and a slow
+        method's first round can run for minutes before any round line comes."""
         timing = line.get("timing")
-        if timing and "method" in line:
-            seconds = sum(float(v) for k, v in timing.items() if k.endswith("_s") and v is not None)
-            self.attempt_seconds.setdefault(line["method"], []).append(seconds)
-            if self.done:
-                self._postfix()  # the bar's time left, between the rounds' lines
+        method = line.get("method")
+        if not timing or method is None:
+            return
+        seconds = sum(float(v) for k, v in timing.items() if k.endswith("_s") and v is not None)
+        self.attempt_seconds.setdefault(method, []).append(seconds)
+        if not self.done:
+            return
+        self._postfix()  # the bar's time left, between the rounds' lines
+        if self.to_run is not None and method not in self.seconds:
+            if len(self.attempt_seconds[method]) == 1:
+                left = self.seconds_left(time.perf_counter() - self.start)
+                tqdm.write(
+                    f"[{self.done_before + self.done}/{self.done_before + self.total}] "
+                    f"{method}: its first attempt took {seconds:.0f} s | ~{left:.0f} s left",
+                    file=sys.stdout,
+                )
+                sys.stdout.flush()
 
     def round(self, line: dict) -> None:
         """A round was committed: count it, print its line, move the bar."""

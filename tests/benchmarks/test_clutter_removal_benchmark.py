@@ -144,7 +144,7 @@ def test_a_copied_run_directory_resumes_with_nothing_to_do(reference_run: Path, 
     assert _records(copy, "attempts") == _records(reference_run, "attempts")
 
 
-def test_time_left_counts_the_rounds_in_flight():
+def test_time_left_counts_the_rounds_in_flight(capsys):
     # Two workers: when the first round ends at 100 s the other counts as half done, so
     # 1.5 rounds of work took 100 s and 8.5 remain (a serial run would say 900 s).
     progress = Progress(total=10, done_before=0, parallel=2)
@@ -171,11 +171,14 @@ def test_time_left_counts_the_rounds_in_flight():
     assert by_method.seconds_left(62.0) == (60.0 + 60.0) / 2  # one nerf, one unseen left
     # An unseen method whose attempts have ended counts at its attempts' seconds times the
     # finished rounds' mean attempts (1.5 here), not at the slowest method's round.
+    capsys.readouterr()
     by_method.attempt({"method": "new", "timing": {"reconstruct_s": 150.0, "grasp_s": 10.0}})
+    assert capsys.readouterr().out == "[2/4] new: its first attempt took 160 s | ~150 s left\n"
     by_method.attempt(
         {"method": "new", "timing": {"reconstruct_s": 190.0, "grasp_s": 10.0, "reused": 1.0}}
     )
     by_method.attempt({"method": "nerf", "timing": {"reconstruct_s": 1000.0}})  # has rounds
+    assert capsys.readouterr().out == ""  # a line for a method's first attempt alone
     assert math.isclose(by_method.seconds_left(62.0), (60.0 + 180.0 * 1.5) / 2)
     for p in (progress, serial, resumed, by_method):
         p.close()
