@@ -270,7 +270,6 @@ def test_draws_are_told_by_the_built_records_where_the_run_has_them():
         "gt-retry": {"options": {**gt, "detector_options": {"retry_contacts": 1024}}},
         "gt-seed-1": {"options": {**gt, "reconstructor_options": {"seed": 1}}},
         "gt-seed-2": {"options": {**gt, "reconstructor_options": {"seed": 2}}},
-        "rgbgrasp": _spec(),
     }
     records = {
         "gt-depth": gt_record(0, retry=None),
@@ -280,11 +279,8 @@ def test_draws_are_told_by_the_built_records_where_the_run_has_them():
     }
     assert same_configuration(records["gt-retry"]["record"], records["gt-seed-1"]["record"])
     assert not same_configuration(records["gt-depth"]["record"], records["gt-retry"]["record"])
-    outcomes = {"gt-depth": "ssss", "gt-retry": "sssf", "gt-seed-1": "ssss", "gt-seed-2": "ssfs",
-                "rgbgrasp": "sfff"}  # fmt: skip
-    rmse = {v: 0.0 for v in outcomes} | {"rgbgrasp": 0.004}
-    lines = [x if x["variant"] == "rgbgrasp" else {**x, "depth_rmse_m": 0.0}
-             for x in _lines(outcomes, rmse)]  # fmt: skip
+    outcomes = {"gt-depth": "ssss", "gt-retry": "sssf", "gt-seed-1": "ssss", "gt-seed-2": "ssfs"}
+    lines = [{**x, "depth_rmse_m": 0.0} for x in _lines(outcomes, dict.fromkeys(outcomes, 0.0))]
     # Ground truth's depth RMSE is 0 whatever its cloud: no sign of the same fits. By the specs
     # alone the retry's seeds would pool with the first gt-depth, which lacks the retry.
     assert draw_groups(specs, lines) == {"gt-depth": ["gt-depth", "gt-seed-1", "gt-seed-2"]}
