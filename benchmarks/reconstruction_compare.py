@@ -8,9 +8,13 @@ with a 95 % Student-t interval over the scenes (depth RMSE, the objects' and all
 within 5 mm) and its training time as a ratio of the baseline's. The runs must share their
 setting (machine, threads, sizes, prior, torch: `nerf_reconstruction`'s `setting`), or their
 seconds and depths would not compare; their presets' configs may differ, which is the point.
+A setting that is itself under study (the rank loss's prior, say) is named with ``--vary`` and
+may then differ; the notes give each run's value.
 
     python -m benchmarks.reconstruction_compare runs/rec_a_scenes.jsonl runs/rec_b_scenes.jsonl \\
         --labels default off-table --out-dir runs/compare --name off_table
+    python -m benchmarks.reconstruction_compare runs/a_scenes.jsonl runs/stand_in_scenes.jsonl \
+        --labels learned stand-in --vary prior --out-dir runs/compare --name prior
 """
 
 from __future__ import annotations
@@ -45,8 +49,9 @@ def load_run(path: Path) -> dict[tuple, dict]:
     return {scene_key(line): line for line in lines}
 
 
-def check_settings(runs: Mapping[str, Mapping[tuple, dict]]) -> None:
-    """SystemExit naming the differing fields when the runs' settings differ."""
+def check_settings(runs: Mapping[str, Mapping[tuple, dict]], vary: Sequence[str] = ()) -> None:
+    """SystemExit naming the differing fields when the runs' settings differ in a field not
+    in `vary`."""
     settings = {label: next(iter(lines.values())).get("setting") for label, lines in runs.items()}
     (first, reference), *others = settings.items()
     if reference is None:
@@ -57,12 +62,12 @@ def check_settings(runs: Mapping[str, Mapping[tuple, dict]]) -> None:
         differ = [
             f"{k}: {reference.get(k)!r} / {setting.get(k)!r}"
             for k in sorted(set(reference) | set(setting))
-            if reference.get(k) != setting.get(k)
+            if k not in vary and reference.get(k) != setting.get(k)
         ]
         if differ:
             raise SystemExit(
                 f"{first} and {label} were made in other settings ({'; '.join(differ)}): "
-                "compare runs of one setting"
+                "compare runs of one setting, or name the field under study with --vary"
             )
 
 
@@ -161,6 +166,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--out-dir", type=Path, default=RESULTS_DIR, help="where they go (benchmarks/results)"
     )
+    parser.add_argument(
+        "--vary",
+        nargs="+",
+        default=[],
+        metavar="FIELD",
+        help="setting fields the runs may differ in (the ones under study, e.g. prior)",
+    )
     args = parser.parse_args(argv)
     if len(args.scenes) < 2:
         parser.error("give a baseline's scenes file and at least one variant's")
@@ -168,11 +180,22 @@ def main(argv: Sequence[str] | None = None) -> None:
     if len(labels) != len(args.scenes) or len(set(labels)) != len(labels):
         parser.error(f"--labels: {len(args.scenes)} distinct names needed, got {labels}")
     runs = {label: load_run(path) for label, path in zip(labels, args.scenes, strict=True)}
-    check_settings(runs)
+    first_settings = {
+        label: next(iter(lines.values())).get("setting") for label, lines in runs.items()
+    }
+    unknown = [k for k in args.vary if all(k not in s for s in first_settings.values() if s)]
+    if unknown:
+        parser.error(f"--vary: no run's setting has {', '.join(unknown)}")
+    check_settings(runs, args.vary)
     rows = comparison_rows(runs)
     if not any(row["scenes"] for row in rows):
         raise SystemExit("the variants share no scene with the baseline")
-    setting = next(iter(runs[labels[0]].values()))["setting"]
+    setting = first_settings[labels[0]]
+    varied = "".join(
+        f"; {k} varied: "
+        + ", ".join(f"{label} {s.get(k)!r}" for label, s in first_settings.items())
+        for k in args.vary
+    )
     path = write_results(
         args.name,
         rows,
@@ -185,7 +208,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             f"{setting['max_steps']} steps at most; baseline {labels[0]}; a diff is the "
             "variant's figure minus the baseline's on the same scenes, with its 95 % Student-t "
             "interval; objects within 5 mm: the share of the ground-truth points higher than "
-            "5 mm above the table with a cloud point within 5 mm."
+            "5 mm above the table with a cloud point within 5 mm"
+            f"{varied}."
         ),
     )
     print(path)

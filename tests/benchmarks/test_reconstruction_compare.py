@@ -58,5 +58,24 @@ def test_variants_are_paired_per_scene_with_the_baseline(tmp_path, monkeypatch, 
         reconstruction_compare.main(
             [str(tmp_path / "base_scenes.jsonl"), str(tmp_path / "two_scenes.jsonl")]
         )
+    # A setting under study may differ when named; another one still may not.
+    reconstruction_compare.main(
+        [str(tmp_path / "base_scenes.jsonl"), str(tmp_path / "two_scenes.jsonl")]
+        + ["--vary", "threads", "--name", "threads", "--out-dir", str(tmp_path)]
+    )
+    notes = (tmp_path / "threads.md").read_text()
+    assert "threads varied: base 1, two 2" in notes
+    with pytest.raises(SystemExit, match="other settings .*threads: 1 / 2"):
+        reconstruction_compare.main(
+            [str(tmp_path / "base_scenes.jsonl"), str(tmp_path / "two_scenes.jsonl")]
+            + ["--vary", "prior"]
+        )
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        reconstruction_compare.main(
+            [str(tmp_path / "base_scenes.jsonl"), str(tmp_path / "two_scenes.jsonl")]
+            + ["--vary", "colour"]
+        )
+    assert "--vary: no run's setting has colour" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="no scene lines"):
         reconstruction_compare.main([str(tmp_path / "base_scenes.jsonl"), str(tmp_path / "x")])
