@@ -172,6 +172,46 @@ def main() -> None:
             )
         )
         print(rows[-1], flush=True)
+    # What a step's time scales with: the default against half its proposal samples, half its
+    # fine samples and half its rays, taking turns; what halving none of them saves is fixed.
+    default = preset("rgbgrasp")
+    halves = {
+        "half the proposal samples": dataclasses.replace(
+            default,
+            sampler=dataclasses.replace(
+                default.sampler,
+                num_proposal_samples=tuple(n // 2 for n in default.sampler.num_proposal_samples),
+            ),
+        ),
+        "half the fine samples": dataclasses.replace(
+            default,
+            sampler=dataclasses.replace(
+                default.sampler, num_nerf_samples=default.sampler.num_nerf_samples // 2
+            ),
+        ),
+        "half the rays": dataclasses.replace(
+            default,
+            trainer=dataclasses.replace(
+                default.trainer, rays_per_batch=default.trainer.rays_per_batch // 2
+            ),
+        ),
+    }
+    whole, *halved = interleaved_step_seconds(
+        [default, *halves.values()], 4 * args.steps, views, prior
+    )
+    for name, seconds in zip(halves, halved, strict=True):
+        rows.append(
+            _row(
+                "training step",
+                "what it scales with, taking turns",
+                "rgbgrasp",
+                name,
+                "s",
+                whole,
+                seconds,
+            )
+        )
+        print(rows[-1], flush=True)
     for name in ("rgbgrasp-no-rank", "instant-ngp"):
         rows.append(
             _row(
