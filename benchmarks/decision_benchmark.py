@@ -112,6 +112,9 @@ CHOSEN = "rgbgrasp-fused-walls-14mm-retry"
 the fused MLP kernel, the thin-wall floor, the detector's second try)."""
 OBSERVATION_FLAGS = ("num_views", "image_size", "robot", "rmse_stride")
 """`ProtocolConfig` fields that are options here: how a state is observed and measured."""
+VIEW_TRAJECTORY_KEY = "view_trajectory"
+"""The key of `config.json`'s environment that names the trajectory a run captured every
+state's views along instead of the pool's (`--view-trajectory`); absent when it kept the pool's."""
 RESULTS_NAME = "decision_benchmark"
 """The scene and materials of the rows over every cell."""
 
@@ -146,11 +149,26 @@ def load_run_config(run_dir: Path) -> ProtocolConfig:
     stored = json.loads(path.read_text())
     if "environment" not in stored:
         raise ValueError(f"{path} is not a decision-benchmark config (no 'environment')")
-    return config_from_json(stored["environment"])
+    environment = dict(stored["environment"])
+    environment.pop(VIEW_TRAJECTORY_KEY, None)
+    return config_from_json(environment)
+
+
+def run_view_trajectory(run_dir: Path) -> str | None:
+    """The trajectory `run_dir` captured the states' views along instead of the pool's, or None
+    when it kept each state's own (`--view-trajectory`)."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text())["environment"].get(VIEW_TRAJECTORY_KEY)
 
 
 def open_run_dir(
-    run_dir: Path, config: ProtocolConfig, states_file: Path, specs: Sequence[PolicySpec]
+    run_dir: Path,
+    config: ProtocolConfig,
+    states_file: Path,
+    specs: Sequence[PolicySpec],
+    view_trajectory: str | None = None,
 ) -> list[dict]:
     """Create or check `run_dir` (its `config.json`: the environment settings and the pool's
     hash; `variants.json`: each variant's spec; `policies.json`: what each variant's policy is
@@ -158,8 +176,11 @@ def open_run_dir(
     return its complete decision lines; `sessions.jsonl` gets a line per session that decides
     (`run_dir.session_record`)."""
     run_dir.mkdir(parents=True, exist_ok=True)
+    environment = environment_json(config)
+    if view_trajectory is not None:
+        environment[VIEW_TRAJECTORY_KEY] = view_trajectory
     stored = {
-        "environment": environment_json(config),
+        "environment": environment,
         "states_file": _shown_path(states_file),
         "states_sha256": hashlib.sha256(states_file.read_bytes()).hexdigest(),
     }
@@ -225,9 +246,13 @@ class DecisionWorker:
     per process (`RoundRunner`)."""
 
     def __init__(
-        self, config: ProtocolConfig, states: Sequence[DecisionState], threads: int | None
+        self,
+        config: ProtocolConfig,
+        states: Sequence[DecisionState],
+        threads: int | None,
+        view_trajectory: str | None = None,
     ) -> None:
-        self.config, self.threads = config, threads
+        self.config, self.threads, self.view_trajectory = config, threads, view_trajectory
         self.states = {s.id: s for s in states}
         self.runner: RoundRunner | None = None
 
@@ -240,7 +265,9 @@ class DecisionWorker:
     def run(self, task: tuple[str, str], emit: Any) -> dict:
         name, state_id = task
         state = self.states[state_id]
-        env = self.runner.env(*state.cell)
+        env = self.runner.env(
+            state.scene, state.materials, self.view_trajectory or state.trajectory
+        )
         unwrapped = env.unwrapped
         policy = self.runner.policy(name, unwrapped.workspace, unwrapped.hand)
         start = time.perf_counter()
@@ -256,6 +283,7 @@ class DecisionWorker:
             "scene": state.scene,
             "materials": state.materials,
             "trajectory": state.trajectory,
+            **({"views_along": self.view_trajectory} if self.view_trajectory else {}),
             "seed": state.seed,
             "attempt": state.attempt,
             "source_method": state.source_method,
@@ -534,6 +562,8 @@ def observation_arguments(run_dir: Path) -> list[str]:
             if value != defaults[flag]:
                 values = value if isinstance(value, list) else [value]
                 args += [f"--{flag.replace('_', '-')}", *map(str, values)]
+        if VIEW_TRAJECTORY_KEY in environment:
+            args += ["--view-trajectory", environment[VIEW_TRAJECTORY_KEY]]
     if Path(run_dir).resolve() != RUN_DIR.resolve():
         args += ["--out", _shown_path(run_dir)]
     return args
@@ -680,6 +710,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         else:
             kwargs["type"] = type(default)
         seen.add_argument("--" + name.replace("_", "-"), **kwargs)
+    seen.add_argument(
+        "--view-trajectory",
+        default=None,
+        metavar="NAME",
+        help="capture every state's views along this trajectory instead of the pool's (e.g. "
+        "circular-360: the same states seen over another view range); a run directory keeps "
+        "one",
+    )
     run = parser.add_argument_group("running")
     run.add_argument("--out", type=Path, default=RUN_DIR, help="run directory (%(default)s)")
     run.add_argument("--resume", action="store_true", help="skip the pairs --out holds")
@@ -758,7 +796,8 @@ def verify(args: argparse.Namespace, states: Sequence[DecisionState]) -> None:
         )
     made: dict[tuple[str, str], dict] = {}
     collector = _Collector(made, len(todo))
-    run_tasks(DecisionWorker(config, states, args.threads), todo, collector, workers=args.workers)
+    worker = DecisionWorker(config, states, args.threads, run_view_trajectory(args.out))
+    run_tasks(worker, todo, collector, workers=args.workers)
     differing = 0
     for key in todo:
         if key not in made:
@@ -848,7 +887,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     specs = build_policies(args, DEFAULT_METHODS)
     check_policies_build(specs)
     config = dataclasses.replace(run_config(states, args), policies=tuple(specs))
-    lines = open_run_dir(args.out, config, args.states, specs)
+    if args.view_trajectory is not None:
+        try:  # the config checks its trajectories' names
+            dataclasses.replace(config, trajectories=(args.view_trajectory,))
+        except ValueError as error:
+            raise SystemExit(f"--view-trajectory: {error}") from None
+    lines = open_run_dir(args.out, config, args.states, specs, args.view_trajectory)
     names, ids = {spec.name for spec in specs}, {s.id for s in states}
     done = {(x["variant"], x["state"]) for x in lines}
     ours = {(v, s) for v, s in done if v in names and s in ids}
@@ -863,7 +907,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"{args.out}: {len(ours)} decisions held, {len(todo)} to make", flush=True)
     log = DecisionLog(args.out / "decisions.jsonl", len(todo), len(ours))
     try:
-        run_tasks(DecisionWorker(config, states, args.threads), todo, log, workers=args.workers)
+        worker = DecisionWorker(config, states, args.threads, args.view_trajectory)
+        run_tasks(worker, todo, log, workers=args.workers)
     finally:
         log.close()
     path = report(args.out, states, args.results, args.chosen)

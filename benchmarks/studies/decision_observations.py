@@ -1,5 +1,6 @@
 """The decision benchmark under other observations: the same frozen states decided with other
-capture settings (views per trajectory, image size, robot), set side by side and paired by state.
+capture settings (views per trajectory, image size, robot, the trajectory the views were captured
+along), set side by side and paired by state.
 
 A decision-benchmark run directory holds one observation (`decision_benchmark.open_run_dir`
 refuses another), so a capture setting is decided in a run directory of its own, e.g.
@@ -36,6 +37,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+from benchmarks.decision_benchmark import VIEW_TRAJECTORY_KEY
 from benchmarks.decision_draws import successes_per_state
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import read_jsonl
@@ -103,7 +105,10 @@ def load_entry(label: str, run_dir: Path, draws: Sequence[str]) -> Entry:
         label=label,
         run_dir=run_dir,
         draws=tuple(draws),
-        observation={f: environment.get(f) for f in OBSERVATION_FIELDS},
+        observation={
+            **{f: environment.get(f) for f in OBSERVATION_FIELDS},
+            "views_along": environment.get(VIEW_TRAJECTORY_KEY) or "the pool's trajectory",
+        },
         states_sha256=config["states_sha256"],
         lines=tuple(x for x in lines if x["variant"] in draws),
     )

@@ -9,7 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.decision_benchmark import load_run_config, main
+from benchmarks.decision_benchmark import (
+    load_run_config,
+    main,
+    observation_arguments,
+    run_view_trajectory,
+)
 from rgbgrasp_env.protocol import read_jsonl, run_benchmark
 from rgbgrasp_env.protocol.config import load_config
 from rgbgrasp_env.protocol.decision_states import read_states
@@ -106,6 +111,35 @@ def test_a_run_dirs_environment_loads_as_it_was_decided_in(states_file, tmp_path
     assert config.fingers == LOGGED.fingers
     with pytest.raises(ValueError, match="unknown fields .*environment"):
         load_config(out)
+
+
+def test_states_seen_along_another_trajectory_keep_it_through_resume_and_verify(
+    states_file, tmp_path, capsys
+):
+    out = tmp_path / "run"
+    common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
+    common += ["--methods", "gt-depth", *OBSERVATION]
+    with pytest.raises(SystemExit, match="--view-trajectory: unknown trajectory 'circle-9'"):
+        main([*common, "--view-trajectory", "circle-9"])
+    main([*common, "--view-trajectory", "circular-360", "--max-decisions", "1"])
+    assert run_view_trajectory(out) == "circular-360"
+    assert load_run_config(out).num_views == 3  # the key is not a ProtocolConfig field
+    (line,) = read_jsonl(out / "decisions.jsonl")
+    assert (line["trajectory"], line["views_along"]) == ("approach", "circular-360")
+    assert observation_arguments(out)[-4:-2] == ["--view-trajectory", "circular-360"]
+    with pytest.raises(SystemExit, match="other settings"):
+        main([*common, "--resume"])  # the pool's own trajectory: another observation
+    main([*common, "--view-trajectory", "circular-360", "--resume"])
+    capsys.readouterr()
+    main(["--states", str(states_file), "--out", str(out), "--verify", "gt-depth"])
+    assert "2 of 2 decisions made again as logged" in capsys.readouterr().out
+    # Seen along the arc of the pool instead, the same states give other views.
+    arc = tmp_path / "arc"
+    main([*common[:3], str(arc), *common[4:], "--max-decisions", "1"])
+    assert run_view_trajectory(arc) is None
+    (arc_line,) = read_jsonl(arc / "decisions.jsonl")
+    assert "views_along" not in arc_line and arc_line["state"] == line["state"]
+    assert arc_line["depth_rmse_m"] == 0.0 and arc_line["num_points"] != line["num_points"]
 
 
 def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):
