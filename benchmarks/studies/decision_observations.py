@@ -85,19 +85,32 @@ def parse_entry(text: str) -> tuple[str, Path, tuple[str, ...]]:
     return label.strip(), Path(run_dir), draws
 
 
-def load_entry(label: str, run_dir: Path, draws: Sequence[str]) -> Entry:
-    """The entry's decision lines from `run_dir`, checked: a decision-benchmark run directory
-    that holds every draw named."""
+def load_entry(
+    label: str,
+    run_dir: Path,
+    draws: Sequence[str],
+    scenes: Sequence[str] | None = None,
+    materials: Sequence[str] | None = None,
+) -> Entry:
+    """The entry's decision lines from `run_dir` (those of the `scenes` and `materials` asked
+    for, all when None), checked: a decision-benchmark run directory that holds every draw
+    named."""
     config_path = run_dir / "config.json"
     if not config_path.is_file():
         raise ValueError(f"{run_dir} is not a decision-benchmark run: it has no config.json")
     config = json.loads(config_path.read_text())
-    lines = read_jsonl(run_dir / "decisions.jsonl")
+    lines = [
+        x
+        for x in read_jsonl(run_dir / "decisions.jsonl")
+        if (scenes is None or x["scene"] in scenes)
+        and (materials is None or x["materials"] in materials)
+    ]
     held = {x["variant"] for x in lines}
     missing = [d for d in draws if d not in held]
     if missing:
         raise ValueError(
-            f"{run_dir} holds no decisions of {', '.join(missing)} "
+            f"{run_dir} holds no decisions of {', '.join(missing)}"
+            f"{' in the cells asked for' if scenes or materials else ''} "
             f"(it holds: {', '.join(sorted(held))})"
         )
     environment = config["environment"]
@@ -240,6 +253,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         metavar="LABEL",
         help="entries every other entry is paired against (repeatable; default: the first)",
     )
+    ap.add_argument("--scenes", nargs="+", default=None, help="only these cells' states (all)")
+    ap.add_argument("--materials", nargs="+", default=None, help="only these (all)")
     ap.add_argument("--out", type=Path, default=RESULTS_DIR, help="where the tables go")
     ap.add_argument("--name", default=NAME, help="the tables' file name")
     args = ap.parse_args(argv)
@@ -262,7 +277,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> None:
     args = parse_args(argv)
     try:
-        entries = [load_entry(*parsed) for parsed in args.parsed]
+        entries = [load_entry(*parsed, args.scenes, args.materials) for parsed in args.parsed]
         check_same_pool(entries)
     except ValueError as error:
         raise SystemExit(str(error)) from None

@@ -84,3 +84,26 @@ def test_other_pools_missing_variants_and_bad_entries_are_refused(tmp_path):
     with pytest.raises(ValueError, match="LABEL=RUN_DIR:VARIANT"):
         parse_entry(f"{a}:x")
     assert parse_entry("12 views=runs/d:a, b") == ("12 views", Path("runs/d"), ("a", "b"))
+
+
+def test_cells_can_be_picked_and_the_view_trajectory_is_shown(tmp_path):
+    arc = _run_dir(tmp_path, "arc", 12, {"rgbgrasp": "ssaa"})
+    lines = [json.loads(x) for x in (arc / "decisions.jsonl").read_text().splitlines()]
+    for x in lines[2:]:
+        x["materials"] = "diffuse"  # s2, s3: another cell, which the 360 run did not decide
+    (arc / "decisions.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    circle = _run_dir(tmp_path, "circle", 12, {"rgbgrasp": "sa"})
+    config = json.loads((circle / "config.json").read_text())
+    config["environment"]["view_trajectory"] = "circular-360"
+    (circle / "config.json").write_text(json.dumps(config))
+    out = tmp_path / "out"
+    entries = ["--entry", f"arc={arc}:rgbgrasp", "--entry", f"360={circle}:rgbgrasp"]
+    main([*entries, "--materials", "mixed", "--out", str(out)])
+    rows = json.loads((out / "decision_observations.json").read_text())["rows"]
+    by = {(r["entry"], r["materials"]): r for r in rows}
+    assert set(by) == {(e, m) for e in ("arc", "360") for m in ("mixed", "all")}
+    assert by[("arc", "all")]["states"] == 2 and by[("arc", "all")]["success_rate"] == 1.0
+    assert by[("arc", "all")]["views_along"] == "the pool's trajectory"
+    assert by[("360", "all")]["views_along"] == "circular-360"
+    with pytest.raises(SystemExit, match="holds no decisions of rgbgrasp in the cells asked"):
+        main([*entries, "--materials", "specular", "--out", str(out)])
