@@ -115,6 +115,8 @@ OBSERVATION_FLAGS = ("num_views", "image_size", "robot", "rmse_stride")
 VIEW_TRAJECTORY_KEY = "view_trajectory"
 """The key of `config.json`'s environment that names the trajectory a run captured every
 state's views along instead of the pool's (`--view-trajectory`); absent when it kept the pool's."""
+POOL_SCENES, POOL_MATERIALS = ("pile", "packed"), ("diffuse", "mixed")
+"""The cells a pool is built of unless `--scenes` / `--materials` say otherwise."""
 RESULTS_NAME = "decision_benchmark"
 """The scene and materials of the rows over every cell."""
 
@@ -569,16 +571,39 @@ def observation_arguments(run_dir: Path) -> list[str]:
     return args
 
 
+def _pool_states(run_dir: Path) -> list[DecisionState] | None:
+    """The states of the pool `run_dir` decided on (its config.json's states file), or None
+    when that file is gone or changed."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        return None
+    stored = json.loads(path.read_text())
+    states_file = Path(stored["states_file"])
+    states_file = states_file if states_file.is_absolute() else ROOT / states_file
+    if not states_file.is_file():
+        return None
+    if hashlib.sha256(states_file.read_bytes()).hexdigest() != stored["states_sha256"]:
+        return None
+    return read_states(states_file)
+
+
 def reproducing_command(run_dir: Path, lines: Sequence[dict]) -> str:
     """The command that decides as the run directory's variants did: their methods, in its
     observation (`observation_arguments`), with a pointer to the specs of variants that replace
     parts (`variants.json`)."""
     variants = list(dict.fromkeys(x["variant"] for x in lines))
     plain = [v for v in variants if v == next(x["method"] for x in lines if x["variant"] == v)]
+    cells = []  # the cells decided, when not all of the pool's
+    pool = _pool_states(run_dir)
+    for flag, key in (("--scenes", "scene"), ("--materials", "materials")):
+        decided = sorted({x[key] for x in lines})
+        if pool is None or set(decided) != {getattr(s, key) for s in pool}:
+            cells += [flag, *decided]
     command = " ".join(
         [
             "python -m benchmarks.decision_benchmark --methods",
             *plain,
+            *cells,
             *observation_arguments(run_dir),
         ]
     )
@@ -836,8 +861,8 @@ class _Collector:
 def build_states(args: argparse.Namespace) -> None:
     cells = [
         (s, m, args.trajectory)
-        for s in (args.scenes or ("pile", "packed"))
-        for m in (args.materials or ("diffuse", "mixed"))
+        for s in (args.scenes or POOL_SCENES)
+        for m in (args.materials or POOL_MATERIALS)
     ]
     start = time.perf_counter()
     taken = []

@@ -13,6 +13,7 @@ from benchmarks.decision_benchmark import (
     load_run_config,
     main,
     observation_arguments,
+    reproducing_command,
     run_view_trajectory,
 )
 from rgbgrasp_env.protocol import read_jsonl, run_benchmark
@@ -127,6 +128,10 @@ def test_states_seen_along_another_trajectory_keep_it_through_resume_and_verify(
     (line,) = read_jsonl(out / "decisions.jsonl")
     assert (line["trajectory"], line["views_along"]) == ("approach", "circular-360")
     assert observation_arguments(out)[-4:-2] == ["--view-trajectory", "circular-360"]
+    command = json.loads((tmp_path / "decision_benchmark.json").read_text())["command"]
+    assert "--view-trajectory circular-360" in command and "--materials" not in command
+    # Had the run decided other cells than all of its pool's, the command would name them.
+    assert "--materials diffuse" in reproducing_command(out, [{**line, "materials": "diffuse"}])
     with pytest.raises(SystemExit, match="other settings"):
         main([*common, "--resume"])  # the pool's own trajectory: another observation
     main([*common, "--view-trajectory", "circular-360", "--resume"])
