@@ -123,7 +123,9 @@ def rows_of(counts: dict[tuple[str, float], np.ndarray], views: int) -> list[dic
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="python -m benchmarks.studies.prior_pair_order",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
         "--data", type=Path, default=Path("runs/depth_prior/data/env_test"), help="test shards"
@@ -131,9 +133,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--shards", type=int, default=8, help="how many of the shards to use")
     parser.add_argument("--patches", type=int, default=400, help="patches drawn per view")
     parser.add_argument("--weights", default=None, help="the learned prior's weights (shipped)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out-dir", type=Path, default=RESULTS_DIR)
-    parser.add_argument("--name", default="prior_pair_order")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the pairs and the noise")
+    parser.add_argument(
+        "--out-dir", type=Path, default=RESULTS_DIR, help="where the tables go (benchmarks/results)"
+    )
+    parser.add_argument("--name", default="prior_pair_order", help="stem of the tables")
     args = parser.parse_args(argv)
     shards = shard_paths([args.data])[: args.shards]
     if not shards:
