@@ -49,10 +49,14 @@ def load_run(path: Path) -> dict[tuple, dict]:
     return {scene_key(line): line for line in lines}
 
 
-def check_settings(runs: Mapping[str, Mapping[tuple, dict]], vary: Sequence[str] = ()) -> None:
-    """SystemExit naming the differing fields when the runs' settings differ in a field not
-    in `vary`."""
-    settings = {label: next(iter(lines.values())).get("setting") for label, lines in runs.items()}
+def run_settings(runs: Mapping[str, Mapping[tuple, dict]]) -> dict[str, dict | None]:
+    """Each run's setting (its first line's; None for lines written before settings were)."""
+    return {label: next(iter(lines.values())).get("setting") for label, lines in runs.items()}
+
+
+def check_settings(settings: Mapping[str, dict | None], vary: Sequence[str] = ()) -> None:
+    """SystemExit naming the differing fields when the runs' settings (`run_settings`) differ
+    in a field not in `vary`."""
     (first, reference), *others = settings.items()
     if reference is None:
         raise SystemExit(f"{first}: its lines record no setting (written before 2026-12-24)")
@@ -180,20 +184,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     if len(labels) != len(args.scenes) or len(set(labels)) != len(labels):
         parser.error(f"--labels: {len(args.scenes)} distinct names needed, got {labels}")
     runs = {label: load_run(path) for label, path in zip(labels, args.scenes, strict=True)}
-    first_settings = {
-        label: next(iter(lines.values())).get("setting") for label, lines in runs.items()
-    }
-    unknown = [k for k in args.vary if all(k not in s for s in first_settings.values() if s)]
+    settings = run_settings(runs)
+    unknown = [k for k in args.vary if all(k not in s for s in settings.values() if s)]
     if unknown:
         parser.error(f"--vary: no run's setting has {', '.join(unknown)}")
-    check_settings(runs, args.vary)
+    check_settings(settings, args.vary)
     rows = comparison_rows(runs)
     if not any(row["scenes"] for row in rows):
         raise SystemExit("the variants share no scene with the baseline")
-    setting = first_settings[labels[0]]
+    setting = settings[labels[0]]
     varied = "".join(
-        f"; {k} varied: "
-        + ", ".join(f"{label} {s.get(k)!r}" for label, s in first_settings.items())
+        f"; {k} varied: " + ", ".join(f"{label} {s.get(k)!r}" for label, s in settings.items())
         for k in args.vary
     )
     path = write_results(
