@@ -54,6 +54,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 from benchmarks import decision_draws
@@ -65,6 +66,7 @@ from rgbgrasp_env.protocol.config import (
     config_from_json,
     config_to_json,
     field_docs,
+    trajectory_file_entry,
 )
 from rgbgrasp_env.protocol.decision_states import (
     ALL,
@@ -94,6 +96,7 @@ from rgbgrasp_env.protocol.statistics import (
     round4,
     round_interval,
 )
+from rgbgrasp_env.trajectories import load_trajectory_file
 
 ROOT = Path(__file__).resolve().parent.parent
 STATES_FILE = ROOT / "benchmarks" / "decision_states.jsonl"
@@ -114,7 +117,11 @@ OBSERVATION_FLAGS = ("num_views", "image_size", "robot", "rmse_stride")
 """`ProtocolConfig` fields that are options here: how a state is observed and measured."""
 VIEW_TRAJECTORY_KEY = "view_trajectory"
 """The key of `config.json`'s environment that names the trajectory a run captured every
-state's views along instead of the pool's (`--view-trajectory`); absent when it kept the pool's."""
+state's views along instead of the pool's (`--view-trajectory`); absent when it kept the pool's.
+A user's poses are named by their label ("user-<hash>") and kept in `VIEW_POSES_FILE`."""
+VIEW_POSES_FILE = "view_trajectory.npy"
+"""The run directory's own copy of the poses a `.npy` given to `--view-trajectory` held, so the
+run does not depend on where that file was."""
 POOL_SCENES, POOL_MATERIALS = ("pile", "packed"), ("diffuse", "mixed")
 """The cells a pool is built of unless `--scenes` / `--materials` say otherwise."""
 RESULTS_NAME = "decision_benchmark"
@@ -152,17 +159,41 @@ def load_run_config(run_dir: Path) -> ProtocolConfig:
     if "environment" not in stored:
         raise ValueError(f"{path} is not a decision-benchmark config (no 'environment')")
     environment = dict(stored["environment"])
-    environment.pop(VIEW_TRAJECTORY_KEY, None)
+    label = environment.pop(VIEW_TRAJECTORY_KEY, None)
+    poses = Path(run_dir) / VIEW_POSES_FILE
+    if label is not None and poses.is_file():
+        environment["trajectory_files"] = {label: str(poses.resolve())}
     return config_from_json(environment)
 
 
 def run_view_trajectory(run_dir: Path) -> str | None:
     """The trajectory `run_dir` captured the states' views along instead of the pool's, or None
-    when it kept each state's own (`--view-trajectory`)."""
+    when it kept each state's own (`--view-trajectory`): a registered name, or the label of the
+    poses in its `VIEW_POSES_FILE`."""
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         return None
     return json.loads(path.read_text())["environment"].get(VIEW_TRAJECTORY_KEY)
+
+
+def view_trajectory_config(
+    config: ProtocolConfig, spec: str
+) -> tuple[ProtocolConfig, str, np.ndarray | None]:
+    """`config` able to capture along `--view-trajectory spec`: (the config, the trajectory's
+    label, the poses of a `.npy` spec or None for a name). SystemExit naming the problem when
+    `spec` is neither a registered name nor a readable trajectory file."""
+    poses = None
+    try:
+        if spec.lower().endswith(".npy"):
+            label, path = trajectory_file_entry(spec)
+            poses = load_trajectory_file(path)
+            config = dataclasses.replace(config, trajectory_files={label: path})
+        else:
+            label = spec
+        dataclasses.replace(config, trajectories=(label,))  # the config checks the name
+    except (ValueError, OSError) as error:
+        raise SystemExit(f"--view-trajectory: {error}") from None
+    return config, label, poses
 
 
 def open_run_dir(
@@ -171,12 +202,14 @@ def open_run_dir(
     states_file: Path,
     specs: Sequence[PolicySpec],
     view_trajectory: str | None = None,
+    view_poses: np.ndarray | None = None,
 ) -> list[dict]:
-    """Create or check `run_dir` (its `config.json`: the environment settings and the pool's
-    hash; `variants.json`: each variant's spec; `policies.json`: what each variant's policy is
-    built of, defaults included, checked on every resume: `run_dir.check_policy_records`) and
-    return its complete decision lines; `sessions.jsonl` gets a line per session that decides
-    (`run_dir.session_record`)."""
+    """Create or check `run_dir` (its `config.json`: the environment settings, the label of
+    `view_trajectory` and the pool's hash; `variants.json`: each variant's spec;
+    `policies.json`: what each variant's policy is built of, defaults included, checked on every
+    resume: `run_dir.check_policy_records`) and return its complete decision lines;
+    `sessions.jsonl` gets a line per session that decides (`run_dir.session_record`). A user's
+    `view_poses` are kept in `VIEW_POSES_FILE`."""
     run_dir.mkdir(parents=True, exist_ok=True)
     environment = environment_json(config)
     if view_trajectory is not None:
@@ -199,6 +232,8 @@ def open_run_dir(
             )
     else:
         path.write_text(json.dumps(stored, indent=2) + "\n")
+    if view_poses is not None and not (run_dir / VIEW_POSES_FILE).is_file():
+        np.save(run_dir / VIEW_POSES_FILE, view_poses)
     variants_path = run_dir / "variants.json"
     variants = json.loads(variants_path.read_text()) if variants_path.exists() else {}
     for spec in specs:
@@ -565,7 +600,9 @@ def observation_arguments(run_dir: Path) -> list[str]:
                 values = value if isinstance(value, list) else [value]
                 args += [f"--{flag.replace('_', '-')}", *map(str, values)]
         if VIEW_TRAJECTORY_KEY in environment:
-            args += ["--view-trajectory", environment[VIEW_TRAJECTORY_KEY]]
+            poses = Path(run_dir) / VIEW_POSES_FILE
+            shown = _shown_path(poses) if poses.is_file() else environment[VIEW_TRAJECTORY_KEY]
+            args += ["--view-trajectory", shown]
     if Path(run_dir).resolve() != RUN_DIR.resolve():
         args += ["--out", _shown_path(run_dir)]
     return args
@@ -738,10 +775,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     seen.add_argument(
         "--view-trajectory",
         default=None,
-        metavar="NAME",
-        help="capture every state's views along this trajectory instead of the pool's (e.g. "
-        "circular-360: the same states seen over another view range); a run directory keeps "
-        "one",
+        metavar="NAME_OR_NPY",
+        help="capture every state's views along this trajectory instead of the pool's: a "
+        "registered name (circular-360, approach-arc-180: the same states seen over another "
+        "view range) or a .npy of (V, 4, 4) camera-to-world poses, which the run directory "
+        "keeps a copy of; a run directory keeps one",
     )
     run = parser.add_argument_group("running")
     run.add_argument("--out", type=Path, default=RUN_DIR, help="run directory (%(default)s)")
@@ -912,12 +950,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     specs = build_policies(args, DEFAULT_METHODS)
     check_policies_build(specs)
     config = dataclasses.replace(run_config(states, args), policies=tuple(specs))
+    view_label = view_poses = None
     if args.view_trajectory is not None:
-        try:  # the config checks its trajectories' names
-            dataclasses.replace(config, trajectories=(args.view_trajectory,))
-        except ValueError as error:
-            raise SystemExit(f"--view-trajectory: {error}") from None
-    lines = open_run_dir(args.out, config, args.states, specs, args.view_trajectory)
+        config, view_label, view_poses = view_trajectory_config(config, args.view_trajectory)
+    lines = open_run_dir(args.out, config, args.states, specs, view_label, view_poses)
+    if view_poses is not None:  # decide along the run directory's own copy
+        config = dataclasses.replace(
+            config, trajectory_files={view_label: str((args.out / VIEW_POSES_FILE).resolve())}
+        )
     names, ids = {spec.name for spec in specs}, {s.id for s in states}
     done = {(x["variant"], x["state"]) for x in lines}
     ours = {(v, s) for v, s in done if v in names and s in ids}
@@ -932,7 +972,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"{args.out}: {len(ours)} decisions held, {len(todo)} to make", flush=True)
     log = DecisionLog(args.out / "decisions.jsonl", len(todo), len(ours))
     try:
-        worker = DecisionWorker(config, states, args.threads, args.view_trajectory)
+        worker = DecisionWorker(config, states, args.threads, view_label)
         run_tasks(worker, todo, log, workers=args.workers)
     finally:
         log.close()

@@ -192,8 +192,9 @@ class ClutterRemovalEnv(gym.Env):
     ## Arguments
     - `scene`: "pile" or "packed"; `num_objects`: objects per scene (default 5);
     - `materials`: "diffuse" | "specular" | "transparent" | "mixed";
-    - `trajectory`: "approach" (the paper's 90-degree descending arc), "circular-<degrees>"
-      (a view range in (0, 360] at a constant height; the paper's 90, 180, 270, 360), another
+    - `trajectory`: "approach" (the paper's 90-degree descending arc), "approach-arc-<degrees>"
+      (the same descent over another arc), "circular-<degrees>" (a view range in (0, 360] at a
+      constant height; the paper's 90, 180, 270, 360), another
       name registered with `rgbgrasp_env.trajectories.register_trajectory`, a "module:attr"
       factory, a (V, 4, 4) array of camera-to-world poses (OpenCV) or the path of a `.npy`
       file holding one (read once, here); `num_views` (default 12; ignored for poses);

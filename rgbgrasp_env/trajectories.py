@@ -5,7 +5,8 @@ each looking at the scene centre. The robot then moves its wrist camera through 
 the environment reports are the ones the robot's kinematics reached, not these targets.
 
 Trajectories are picked by a spec (`make_trajectory`): a name in the trajectory registry (the
-built-in "approach" and the "circular-<view range>" family, or one added with
+built-in "approach", the "approach-arc-<degrees>" family (the approach with a wider or narrower
+arc) and the "circular-<view range>" family, or one added with
 `register_trajectory` / `register_trajectory_family`), a "module:attribute" entry point, a
 (V, 4, 4) array of poses, or the path of a `.npy` file holding one. `trajectory_label` is what
 run records and reports call a spec; a trajectory's `view_range_deg` is what reports plot.
@@ -33,6 +34,9 @@ from rgbgrasp_task.workspace import Workspace
 
 VIEW_RANGES_DEG = (90, 180, 270, 360)
 """The circular view ranges of the paper's Table I."""
+
+APPROACH_ARC_FAMILY = "approach-arc"
+"""The family "approach-arc-<degrees>": the approach trajectory sweeping another arc than 90."""
 
 USER_LABEL_PREFIX = "user-"
 """Labels of user-given poses start with this, then 10 hex digits of the poses' SHA-256."""
@@ -120,10 +124,14 @@ def approach_trajectory(
 ) -> CameraTrajectory:
     """The paper's approach trajectory: a ~90 degree arc whose height falls linearly.
 
-    (x, y) is spread linearly over the arc around the scene centre and z linearly from
-    `approach_start_height` to `approach_end_height`; every view looks at the scene centre.
+    (x, y) is spread linearly over the arc (`config.approach_arc_deg`) around the scene centre
+    and z linearly from `approach_start_height` to `approach_end_height`; every view looks at
+    the scene centre. The record's name is "approach" at the config's default arc and
+    "approach-arc-<degrees>" otherwise.
     """
     _check_num_views(num_views)
+    if not 0 < config.approach_arc_deg <= 360:
+        raise ValueError(f"approach arc must be in (0, 360] degrees, got {config.approach_arc_deg}")
     target = scene_target(workspace, config)
     half = math.radians(config.approach_arc_deg) / 2
     centre = math.radians(config.centre_azimuth_deg + azimuth_shift_deg)
@@ -132,7 +140,13 @@ def approach_trajectory(
     poses = np.stack(
         [_arc_pose(target, config.radius, h, a) for a, h in zip(azimuths, heights, strict=True)]
     )
-    return CameraTrajectory("approach", poses, config.approach_arc_deg)
+    default_arc = TrajectoryConfig.approach_arc_deg
+    name = "approach" if config.approach_arc_deg == default_arc else _approach_arc_name(config)
+    return CameraTrajectory(name, poses, config.approach_arc_deg)
+
+
+def _approach_arc_name(config: TrajectoryConfig) -> str:
+    return f"{APPROACH_ARC_FAMILY}-{config.approach_arc_deg:g}"
 
 
 def circular_trajectory(
@@ -399,6 +413,31 @@ def _approach(
     return approach_trajectory(workspace, num_views, config, shift)
 
 
+def _approach_arc(
+    parameter: str,
+    workspace: Workspace,
+    num_views: int,
+    config: TrajectoryConfig,
+    rng: np.random.Generator,
+) -> CameraTrajectory:
+    arc_deg = _degrees_parameter(f"{APPROACH_ARC_FAMILY}-{parameter}", parameter, "arc")
+    wider = dataclasses.replace(config, approach_arc_deg=arc_deg)
+    return _approach(workspace, num_views, wider, rng)
+
+
+def _degrees_parameter(name: str, parameter: str, what: str) -> float:
+    """A family member's angle in (0, 360] degrees, or ValueError naming `name`."""
+    try:
+        degrees = float(parameter)
+    except ValueError:
+        degrees = math.nan
+    if not 0 < degrees <= 360:  # also refuses nan
+        raise ValueError(
+            f"unknown trajectory {name!r}: the {what} must be a number of degrees in (0, 360]"
+        )
+    return degrees
+
+
 def _circular(
     parameter: str,
     workspace: Workspace,
@@ -406,15 +445,7 @@ def _circular(
     config: TrajectoryConfig,
     rng: np.random.Generator,
 ) -> CameraTrajectory:
-    try:
-        view_range = float(parameter)
-    except ValueError:
-        view_range = math.nan
-    if not 0 < view_range <= 360:  # also refuses nan
-        raise ValueError(
-            f"unknown trajectory 'circular-{parameter}': the view range must be a number of "
-            "degrees in (0, 360]"
-        )
+    view_range = _degrees_parameter(f"circular-{parameter}", parameter, "view range")
     shift = rng.uniform(-config.azimuth_jitter_deg, config.azimuth_jitter_deg)
     return circular_trajectory(workspace, view_range, num_views, config, shift)
 
@@ -471,4 +502,5 @@ def _check_num_views(num_views: int) -> None:
 
 
 register_trajectory("approach", _approach)
+register_trajectory_family(APPROACH_ARC_FAMILY, _approach_arc)
 register_trajectory_family("circular", _circular)

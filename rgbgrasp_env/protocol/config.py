@@ -131,9 +131,9 @@ class ProtocolConfig:
     materials: tuple[str, ...] = ("diffuse", "mixed")
     """Material modes: diffuse | specular | transparent | mixed."""
     trajectories: tuple[str, ...] = ("approach",)
-    """Camera trajectories: approach | circular-<view range in degrees> (the paper's: 90, 180,
-    270, 360) | a name registered in `rgbgrasp_env.trajectories` | a "module:attr" | the label
-    of a `trajectory_files` entry."""
+    """Camera trajectories: approach | approach-arc-<degrees> (the approach over another arc) |
+    circular-<view range in degrees> (the paper's: 90, 180, 270, 360) | a name registered in
+    `rgbgrasp_env.trajectories` | a "module:attr" | the label of a `trajectory_files` entry."""
     trajectory_files: Mapping[str, str] = field(default_factory=dict)
     """User trajectories: label ("user-<hash>") -> path of a (V, 4, 4) .npy of camera-to-world
     poses (OpenCV, metres); each worker loads the file and checks its label."""

@@ -7,9 +7,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from benchmarks.decision_benchmark import (
+    VIEW_POSES_FILE,
     load_run_config,
     main,
     observation_arguments,
@@ -20,6 +22,8 @@ from rgbgrasp_env.protocol import read_jsonl, run_benchmark
 from rgbgrasp_env.protocol.config import load_config
 from rgbgrasp_env.protocol.decision_states import read_states
 from rgbgrasp_env.protocol.diagnosis import KINDS
+from rgbgrasp_env.trajectories import TrajectoryConfig, make_trajectory, trajectory_label
+from rgbgrasp_task.workspace import Workspace
 from tests.tiny import tiny_config
 
 LOGGED = tiny_config(("gt-depth", "rgbd-fused"))
@@ -145,6 +149,39 @@ def test_states_seen_along_another_trajectory_keep_it_through_resume_and_verify(
     (arc_line,) = read_jsonl(arc / "decisions.jsonl")
     assert "views_along" not in arc_line and arc_line["state"] == line["state"]
     assert arc_line["depth_rmse_m"] == 0.0 and arc_line["num_points"] != line["num_points"]
+
+
+def test_a_users_poses_as_view_trajectory_live_in_the_run_directory(states_file, tmp_path, capsys):
+    """A .npy given to --view-trajectory is copied into the run directory and named by its
+    label: the run resumes and verifies without the original file, from any path to it."""
+    poses = make_trajectory(
+        "circular-270", Workspace(), 3, TrajectoryConfig(), np.random.default_rng(0)
+    ).T_world_cam
+    given = tmp_path / "mine.npy"
+    np.save(given, poses)
+    label = trajectory_label(poses)
+    out = tmp_path / "run"
+    common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
+    common += ["--methods", "gt-depth", *OBSERVATION]
+    with pytest.raises(SystemExit, match="--view-trajectory: .*missing.npy"):
+        main([*common, "--view-trajectory", str(tmp_path / "missing.npy")])
+    main([*common, "--view-trajectory", str(given), "--max-decisions", "1"])
+    kept = out / VIEW_POSES_FILE
+    np.testing.assert_array_equal(np.load(kept), poses)
+    assert run_view_trajectory(out) == label
+    (line,) = read_jsonl(out / "decisions.jsonl")
+    assert line["views_along"] == label
+    assert observation_arguments(out)[-4:-2] == ["--view-trajectory", str(kept.resolve())]
+    given.unlink()  # the run directory's copy is what it decides and verifies along
+    main([*common, "--view-trajectory", str(kept), "--resume"])
+    assert {x["views_along"] for x in read_jsonl(out / "decisions.jsonl")} == {label}
+    capsys.readouterr()
+    main(["--states", str(states_file), "--out", str(out), "--verify", "gt-depth"])
+    assert "2 of 2 decisions made again as logged" in capsys.readouterr().out
+    other = tmp_path / "other.npy"
+    np.save(other, poses[::-1].copy())
+    with pytest.raises(SystemExit, match="other settings"):
+        main([*common, "--view-trajectory", str(other), "--resume"])
 
 
 def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):

@@ -1,3 +1,4 @@
+import dataclasses
 import hashlib
 import textwrap
 
@@ -152,6 +153,27 @@ def test_built_in_jitter_draws_one_uniform_shift_from_rng():
         assert traj.T_world_cam.tobytes() == build(shift).T_world_cam.tobytes()
         assert rng.random() == ref.random()  # no other draw
         assert traj.name == name == trajectory_label(name)
+
+
+def test_approach_arc_family_sweeps_the_arc_it_names():
+    wide = make_trajectory("approach-arc-180", WS, 7, CFG, np.random.default_rng(4))
+    shift = np.random.default_rng(4).uniform(-CFG.azimuth_jitter_deg, CFG.azimuth_jitter_deg)
+    wider_config = dataclasses.replace(CFG, approach_arc_deg=180.0)
+    direct = approach_trajectory(WS, 7, wider_config, shift)
+    assert wide.T_world_cam.tobytes() == direct.T_world_cam.tobytes()
+    assert wide.name == "approach-arc-180" == direct.name == trajectory_label("approach-arc-180")
+    assert wide.view_range_deg == 180.0 == view_range_of_label("approach-arc-180")
+    assert measure_view_range_deg(wide.T_world_cam, WS) == pytest.approx(180.0, abs=1e-6)
+    # The same heights as the paper's arc: only the sweep differs.
+    paper = approach_trajectory(WS, 7, CFG, shift)
+    np.testing.assert_allclose(wide.T_world_cam[:, 2, 3], paper.T_world_cam[:, 2, 3])
+    assert paper.name == "approach"
+    ninety = make_trajectory("approach-arc-90", WS, 7, CFG, np.random.default_rng(4))
+    assert ninety.T_world_cam.tobytes() == paper.T_world_cam.tobytes()
+    assert parse_trajectory_name("approach-arc-180") == ("approach-arc", "180")
+    for name in ["approach-arc-0", "approach-arc-400", "approach-arc-wide"]:
+        with pytest.raises(ValueError, match=f"unknown trajectory '{name}'.*arc must be"):
+            make_trajectory(name, WS, 4, CFG, np.random.default_rng(0))
 
 
 def _overhead(workspace, num_views, config, rng):
