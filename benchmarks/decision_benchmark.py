@@ -79,6 +79,7 @@ from rgbgrasp_env.protocol.decision_states import (
 )
 from rgbgrasp_env.protocol.diagnosis import KINDS
 from rgbgrasp_env.protocol.executors import run_tasks, share_cores
+from rgbgrasp_env.protocol.progress import duration_text
 from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, reopen_jsonl
 from rgbgrasp_env.protocol.run_dir import (
     AnotherConfigError,
@@ -338,13 +339,30 @@ class DecisionWorker:
 
 
 class DecisionLog:
-    """Appends each decision's line as it arrives; a bar and a printed line per decision."""
+    """Appends each decision's line as it arrives; a bar and a printed line per decision.
 
-    def __init__(self, path: Path, total: int, done_before: int) -> None:
+    With `variants` (the variant of each decision to make, in any order) the line ends with
+    the time left: each variant's decisions still to make at the mean wall seconds of its
+    decisions made so far, over `parallel` workers. A variant with none made yet counts at the
+    slowest variant's mean (a guess until its first decision ends: a NeRF variant's take ten
+    times a depth variant's).
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        total: int,
+        done_before: int,
+        variants: Sequence[str] | None = None,
+        parallel: int = 1,
+    ) -> None:
         self.file = open(path, "a")
         self.errors, self.count, self.total = 0, done_before, done_before + total
         self.successes: Counter[str] = Counter()
         self.decided: Counter[str] = Counter()
+        self.to_make = Counter(variants) if variants is not None else None
+        self.parallel = max(parallel, 1)
+        self.wall_s: Counter[str] = Counter()
         self.bar = tqdm(
             total=done_before + total,
             initial=done_before,
@@ -365,9 +383,14 @@ class DecisionLog:
         self.successes[name] += line["outcome"] == "success"
         kind = f" ({line['kind']})" if line["outcome"] == "failure" and line["kind"] else ""
         self.count += 1
+        left = ""
+        if self.to_make is not None:
+            self.to_make[name] -= 1
+            self.wall_s[name] += line["wall_s"]
+            left = f" | ~{duration_text(self.seconds_left())} left"
         tqdm.write(
             f"[{self.count}/{self.total}] {name} {line['state']}: "
-            f"{line['outcome']}{kind}, {line['wall_s']:.1f} s",
+            f"{line['outcome']}{kind}, {line['wall_s']:.1f} s{left}",
             file=sys.stdout,
         )
         self.bar.update(1)
@@ -375,8 +398,17 @@ class DecisionLog:
             ", ".join(f"{n} {self.successes[n]}/{d}" for n, d in self.decided.items())
         )
 
+    def seconds_left(self) -> float:
+        """Estimated seconds until the decisions of `variants` are made (see the class)."""
+        means = {v: self.wall_s[v] / self.decided[v] for v in self.wall_s if self.decided[v]}
+        slowest = max(means.values(), default=0.0)
+        work = sum(n * means.get(v, slowest) for v, n in self.to_make.items() if n > 0)
+        return work / self.parallel
+
     def on_error(self, task: tuple[str, str], traceback: str) -> None:
         self.errors += 1
+        if self.to_make is not None:
+            self.to_make[task[0]] -= 1
         tqdm.write(f"{task[0]} on {task[1]} failed:\n{traceback}", file=sys.stderr)
 
     def close(self) -> None:
@@ -970,7 +1002,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.max_decisions is not None:
         todo = todo[: args.max_decisions]
     print(f"{args.out}: {len(ours)} decisions held, {len(todo)} to make", flush=True)
-    log = DecisionLog(args.out / "decisions.jsonl", len(todo), len(ours))
+    log = DecisionLog(
+        args.out / "decisions.jsonl",
+        len(todo),
+        len(ours),
+        variants=[name for name, _ in todo],
+        parallel=args.workers,
+    )
     try:
         worker = DecisionWorker(config, states, args.threads, view_label)
         run_tasks(worker, todo, log, workers=args.workers)

@@ -421,8 +421,9 @@ def _approach_arc(
     rng: np.random.Generator,
 ) -> CameraTrajectory:
     arc_deg = _degrees_parameter(f"{APPROACH_ARC_FAMILY}-{parameter}", parameter, "arc")
-    wider = dataclasses.replace(config, approach_arc_deg=arc_deg)
-    return _approach(workspace, num_views, wider, rng)
+    return _approach(
+        workspace, num_views, dataclasses.replace(config, approach_arc_deg=arc_deg), rng
+    )
 
 
 def _degrees_parameter(name: str, parameter: str, what: str) -> float:

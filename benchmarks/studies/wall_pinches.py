@@ -232,7 +232,8 @@ def decide_pinch_states(
         environment = run_config(records_path, states_path)
         config = dataclasses.replace(environment, policies=tuple(rules.values()))
         states = read_states(states_path)
-        handler = DecisionLog(log, len(todo), len(held))
+        variants = [name for name, _ in todo]
+        handler = DecisionLog(log, len(todo), len(held), variants=variants, parallel=workers)
         try:
             run_tasks(DecisionWorker(config, states, threads), todo, handler, workers=workers)
         finally:

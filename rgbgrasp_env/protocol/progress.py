@@ -139,14 +139,14 @@ class Progress:
         parts = [f"SR {sr:.0%}", f"DR {dr:.0%}"] if self.done_before + self.done else []
         if self.done:
             left = self.seconds_left(time.perf_counter() - self.start)
-            parts.append(f"~{_duration(left)} left")
+            parts.append(f"~{duration_text(left)} left")
         self.bar.set_postfix_str(", ".join(parts), refresh=True)  # tqdm puts ", " before it
 
     def close(self) -> None:
         self.bar.close()
 
 
-def _duration(seconds: float) -> str:
+def duration_text(seconds: float) -> str:
     """'42 s', '12 min', '3.5 h'."""
     if seconds < 120:
         return f"{seconds:.0f} s"

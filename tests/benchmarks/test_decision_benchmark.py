@@ -12,6 +12,7 @@ import pytest
 
 from benchmarks.decision_benchmark import (
     VIEW_POSES_FILE,
+    DecisionLog,
     load_run_config,
     main,
     observation_arguments,
@@ -182,6 +183,22 @@ def test_a_users_poses_as_view_trajectory_live_in_the_run_directory(states_file,
     np.save(other, poses[::-1].copy())
     with pytest.raises(SystemExit, match="other settings"):
         main([*common, "--view-trajectory", str(other), "--resume"])
+
+
+def test_decision_log_prices_what_is_left_per_variant(tmp_path, capsys):
+    log = DecisionLog(tmp_path / "d.jsonl", 4, 0, variants=["nerf", "nerf", "depth", "depth"],
+                      parallel=2)  # fmt: skip
+    line = {"state": "s", "outcome": "success", "kind": None}
+    log.on_done(("nerf", "s0"), {**line, "variant": "nerf", "wall_s": 10.0})
+    # One nerf decision left at 10 s, two depth ones priced at the slowest mean until one ends.
+    assert log.seconds_left() == (10.0 + 2 * 10.0) / 2
+    log.on_done(("depth", "s0"), {**line, "variant": "depth", "wall_s": 2.0})
+    assert log.seconds_left() == (10.0 + 2.0) / 2
+    assert capsys.readouterr().out.splitlines()[-1].endswith("2.0 s | ~6 s left")
+    log.on_error(("nerf", "s1"), "Traceback ...")
+    assert log.seconds_left() == 2.0 / 2
+    log.close()
+    assert len(read_jsonl(tmp_path / "d.jsonl")) == 2
 
 
 def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):
