@@ -60,6 +60,7 @@ from tqdm import tqdm
 from benchmarks import decision_draws
 from benchmarks.policy_args import add_policy_arguments, build_policies, check_policies_build
 from benchmarks.results_file import RESULTS_DIR, write_results
+from rgbgrasp_env.clutter_removal_env import TrajectoryUnreachableError
 from rgbgrasp_env.protocol import PolicySpec, ProtocolConfig, RoundRunner, read_jsonl
 from rgbgrasp_env.protocol.config import (
     METHOD_POLICY_FACTORY,
@@ -123,6 +124,10 @@ A user's poses are named by their label ("user-<hash>") and kept in `VIEW_POSES_
 VIEW_POSES_FILE = "view_trajectory.npy"
 """The run directory's own copy of the poses a `.npy` given to `--view-trajectory` held, so the
 run does not depend on where that file was."""
+CAPTURE_REFUSED_KEY = "capture_refused"
+"""The key of a worker's answer for a state whose views the environment refused to capture
+along the run's trajectory (`TrajectoryUnreachableError`: out of the robot's reach, or too
+near the clutter): no decision is made or written, and a resume meets the same refusal."""
 POOL_SCENES, POOL_MATERIALS = ("pile", "packed"), ("diffuse", "mixed")
 """The cells a pool is built of unless `--scenes` / `--materials` say otherwise."""
 RESULTS_NAME = "decision_benchmark"
@@ -309,7 +314,10 @@ class DecisionWorker:
         unwrapped = env.unwrapped
         policy = self.runner.policy(name, unwrapped.workspace, unwrapped.hand)
         start = time.perf_counter()
-        decided = play_state(env, policy, state, rmse_stride=self.config.rmse_stride)
+        try:
+            decided = play_state(env, policy, state, rmse_stride=self.config.rmse_stride)
+        except TrajectoryUnreachableError as error:  # before the robot moved: no decision
+            return {"variant": name, "state": state.id, CAPTURE_REFUSED_KEY: str(error)}
         wall_s = time.perf_counter() - start
         logged = {k: v for k, v in decided.line.items() if k not in (*KEY_FIELDS, "seed")}
         logged.pop("attempt")
@@ -358,6 +366,8 @@ class DecisionLog:
     ) -> None:
         self.file = open(path, "a")
         self.errors, self.count, self.total = 0, done_before, done_before + total
+        self.refused: list[str] = []
+        """States whose views could not be captured (`CAPTURE_REFUSED_KEY`)."""
         self.successes: Counter[str] = Counter()
         self.decided: Counter[str] = Counter()
         self.to_make = Counter(variants) if variants is not None else None
@@ -376,9 +386,21 @@ class DecisionLog:
         pass
 
     def on_done(self, task: tuple[str, str], line: dict) -> None:
+        name = line["variant"]
+        if CAPTURE_REFUSED_KEY in line:
+            self.refused.append(line["state"])
+            self.count += 1
+            if self.to_make is not None:
+                self.to_make[name] -= 1
+            tqdm.write(
+                f"[{self.count}/{self.total}] {name} {line['state']}: no decision, the views "
+                f"cannot be captured: {line[CAPTURE_REFUSED_KEY]}",
+                file=sys.stdout,
+            )
+            self.bar.update(1)
+            return
         self.file.write(json.dumps(line) + "\n")
         self.file.flush()
-        name = line["variant"]
         self.decided[name] += 1
         self.successes[name] += line["outcome"] == "success"
         kind = f" ({line['kind']})" if line["outcome"] == "failure" and line["kind"] else ""
@@ -899,6 +921,10 @@ def verify(args: argparse.Namespace, states: Sequence[DecisionState]) -> None:
             differing += 1
             print(f"{key[0]} {key[1]}: not decided again (an error)")
             continue
+        if CAPTURE_REFUSED_KEY in made[key]:
+            differing += 1
+            print(f"{key[0]} {key[1]}: not decided again: {made[key][CAPTURE_REFUSED_KEY]}")
+            continue
         changes = [
             f"{field} {logged[key].get(field)!r} -> {made[key].get(field)!r}"
             for field in VERIFIED_FIELDS
@@ -1014,6 +1040,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         run_tasks(worker, todo, log, workers=args.workers)
     finally:
         log.close()
+    if log.refused:
+        refused = sorted(set(log.refused))
+        print(
+            f"{len(log.refused)} decisions not made: the views of {len(refused)} states cannot "
+            f"be captured along {view_label or 'their trajectory'} (see their lines above; a "
+            f"resume meets the same refusal): {', '.join(refused)}",
+            file=sys.stderr,
+            flush=True,
+        )
     path = report(args.out, states, args.results, args.chosen)
     print(path.with_suffix(".md").read_text())
     if log.errors:

@@ -24,6 +24,7 @@ from rgbgrasp_env.protocol.config import load_config
 from rgbgrasp_env.protocol.decision_states import read_states
 from rgbgrasp_env.protocol.diagnosis import KINDS
 from rgbgrasp_env.trajectories import TrajectoryConfig, make_trajectory, trajectory_label
+from rgbgrasp_task.frames import look_at
 from rgbgrasp_task.workspace import Workspace
 from tests.tiny import tiny_config
 
@@ -185,6 +186,24 @@ def test_a_users_poses_as_view_trajectory_live_in_the_run_directory(states_file,
         main([*common, "--view-trajectory", str(other), "--resume"])
 
 
+def test_states_whose_views_cannot_be_captured_get_no_decision(states_file, tmp_path, capsys):
+    """A view too near the table is refused before anything moves: the state gets no line (no
+    made-up outcome) and the run says which states; having decided nothing, it has no table."""
+    good = make_trajectory("approach", Workspace(), 3, TrajectoryConfig(), np.random.default_rng(0))
+    poses = good.T_world_cam.copy()
+    poses[1] = look_at(Workspace().table_center + [0.0, 0.02, 0.01], Workspace().table_center)
+    np.save(tmp_path / "onto_the_table.npy", poses)
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit, match="holds no decision on these states yet"):
+        main(["--states", str(states_file), "--out", str(out), "--results", str(tmp_path),
+              "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "2",
+              "--view-trajectory", str(tmp_path / "onto_the_table.npy")])  # fmt: skip
+    assert read_jsonl(out / "decisions.jsonl") == []
+    captured = capsys.readouterr()
+    assert "no decision, the views cannot be captured: " in captured.out
+    assert "2 decisions not made: the views of 2 states cannot be captured" in captured.err
+
+
 def test_decision_log_prices_what_is_left_per_variant(tmp_path, capsys):
     log = DecisionLog(tmp_path / "d.jsonl", 4, 0, variants=["nerf", "nerf", "depth", "depth"],
                       parallel=2)  # fmt: skip
@@ -197,8 +216,10 @@ def test_decision_log_prices_what_is_left_per_variant(tmp_path, capsys):
     assert capsys.readouterr().out.splitlines()[-1].endswith("2.0 s | ~6 s left")
     log.on_error(("nerf", "s1"), "Traceback ...")
     assert log.seconds_left() == 2.0 / 2
+    log.on_done(("depth", "s1"), {"variant": "depth", "state": "s1", "capture_refused": "why"})
+    assert log.seconds_left() == 0.0 and log.refused == ["s1"]
     log.close()
-    assert len(read_jsonl(tmp_path / "d.jsonl")) == 2
+    assert len(read_jsonl(tmp_path / "d.jsonl")) == 2  # a refused capture writes no line
 
 
 def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):
