@@ -704,6 +704,22 @@ def reproducing_command(run_dir: Path, lines: Sequence[dict]) -> str:
     return command
 
 
+def undecided_states(
+    lines: Sequence[dict], states: Sequence[DecisionState]
+) -> dict[str, tuple[int, int]]:
+    """variant -> (states it holds no line on, states) over the cells it decided in, for the
+    variants that miss some."""
+    undecided = {}
+    for variant in dict.fromkeys(x["variant"] for x in lines):
+        mine = [x for x in lines if x["variant"] == variant]
+        cells = {(x["scene"], x["materials"]) for x in mine}
+        pool = {s.id for s in states if (s.scene, s.materials) in cells}
+        missing = len(pool - {x["state"] for x in mine})
+        if missing:
+            undecided[variant] = (missing, len(pool))
+    return undecided
+
+
 def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen: str) -> Path:
     """Write the tables of every variant in `run_dir` on `states` into `results`."""
     ids = {s.id for s in states}
@@ -719,6 +735,14 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
         for r in pool_composition(states)
     )
     notes = f"{NOTES}\n\nThe pool: {composition}"
+    undecided = undecided_states(lines, states)
+    if undecided:
+        notes += (
+            "\n\nStates of a variant's cells it holds no decision on (views the environment "
+            "refused to capture along the run's trajectory, or a run not finished): "
+            + ", ".join(f"{v} {n} of {m}" for v, (n, m) in undecided.items())
+            + "."
+        )
     specs = read_variant_specs(run_dir)
     command = reproducing_command(run_dir, lines)
     path = write_results(

@@ -23,8 +23,9 @@ the successes over the draws, the states as the independent units. Every run dir
 hold decisions on the same pool (its `config.json` names the pool's hash). Two tables:
 `<name>` (per entry and cell: its observation, states, success rate with its 95 % interval,
 each draw's rate, the failures' kinds as fractions of the states, mean reconstruction seconds)
-and `<name>_paired` (each entry against each `--against` entry, by default the first, on the
-states both decided: the paired difference of success and its 95 % interval).
+and `<name>_paired` (each entry against each `--against` entry, by default the first, and
+each `--pair`, on the states both decided: the paired difference of success and its 95 %
+interval).
 """
 
 from __future__ import annotations
@@ -195,38 +196,39 @@ def entry_rows(entries: Sequence[Entry]) -> list[dict]:
     return rows
 
 
-def paired_rows(entries: Sequence[Entry], against: Sequence[str]) -> list[dict]:
-    """Each entry against each entry labelled in `against`, per cell and over all cells, on
-    the states both decided in full."""
+def paired_rows(
+    entries: Sequence[Entry], against: Sequence[str], pairs: Sequence[tuple[str, str]] = ()
+) -> list[dict]:
+    """Each entry against each entry labelled in `against`, then each (entry, against) of
+    `pairs` not among those, per cell and over all cells, on the states both decided in full."""
     by_label = {e.label: e for e in entries}
+    ordered = [(e.label, ref) for ref in against for e in entries if e.label != ref]
+    ordered += [pair for pair in pairs if pair not in ordered]
     rows = []
     for cell in [*_cells(entries), (ALL, ALL)]:
-        for ref_label in against:
-            ref = by_label[ref_label]
-            for e in entries:
-                if e.label == ref_label:
-                    continue
-                common = sorted(set(_complete_states(e, cell)) & set(_complete_states(ref, cell)))
-                if not common:
-                    continue
-                a = successes_per_state(e.won, e.draws, common)
-                b = successes_per_state(ref.won, ref.draws, common)
-                diff, interval = paired_ratio_difference(a, b)
-                ci = round_interval(interval)
-                rows.append(
-                    {
-                        "entry": e.label,
-                        "against": ref_label,
-                        "scene": cell[0],
-                        "materials": cell[1],
-                        "states": len(common),
-                        "success_rate": round4(_rate(a)),
-                        "against_success_rate": round4(_rate(b)),
-                        "difference": round4(diff),
-                        "difference_ci95": ci,
-                        "significant": excludes_zero(ci),
-                    }
-                )
+        for label, ref_label in ordered:
+            e, ref = by_label[label], by_label[ref_label]
+            common = sorted(set(_complete_states(e, cell)) & set(_complete_states(ref, cell)))
+            if not common:
+                continue
+            a = successes_per_state(e.won, e.draws, common)
+            b = successes_per_state(ref.won, ref.draws, common)
+            diff, interval = paired_ratio_difference(a, b)
+            ci = round_interval(interval)
+            rows.append(
+                {
+                    "entry": e.label,
+                    "against": ref_label,
+                    "scene": cell[0],
+                    "materials": cell[1],
+                    "states": len(common),
+                    "success_rate": round4(_rate(a)),
+                    "against_success_rate": round4(_rate(b)),
+                    "difference": round4(diff),
+                    "difference_ci95": ci,
+                    "significant": excludes_zero(ci),
+                }
+            )
     return rows
 
 
@@ -251,7 +253,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--against",
         action="append",
         metavar="LABEL",
-        help="entries every other entry is paired against (repeatable; default: the first)",
+        help="entries every other entry is paired against (repeatable; default: the first, "
+        "unless --pair is given)",
+    )
+    ap.add_argument(
+        "--pair",
+        action="append",
+        default=[],
+        metavar="LABEL=AGAINST",
+        help="one more paired comparison: the entry LABEL against the entry AGAINST (repeatable)",
     )
     ap.add_argument("--scenes", nargs="+", default=None, help="only these cells' states (all)")
     ap.add_argument("--materials", nargs="+", default=None, help="only these (all)")
@@ -267,10 +277,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     labels = [label for label, _, _ in args.parsed]
     if len(set(labels)) != len(labels):
         ap.error(f"entry labels repeat: {labels}")
-    args.against = args.against or [labels[0]]
-    unknown = [a for a in args.against if a not in labels]
+    args.pairs = []
+    for text in args.pair:
+        label, sep, against = text.partition("=")
+        if not sep or label == against:
+            ap.error(f"--pair {text!r}: give LABEL=AGAINST, two entries' labels")
+        args.pairs.append((label, against))
+    args.against = args.against or ([] if args.pairs else [labels[0]])
+    named = [*args.against, *(label for pair in args.pairs for label in pair)]
+    unknown = [label for label in named if label not in labels]
     if unknown:
-        ap.error(f"--against names no entry: {unknown} (entries: {labels})")
+        ap.error(f"--against or --pair names no entry: {unknown} (entries: {labels})")
     return args
 
 
@@ -294,7 +311,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     write_results(
         f"{args.name}_paired",
-        paired_rows(entries, args.against),
+        paired_rows(entries, args.against, args.pairs),
         "The decision benchmark under other observations: paired by state",
         out_dir=args.out,
         machine=machine,

@@ -18,6 +18,7 @@ from benchmarks.decision_benchmark import (
     observation_arguments,
     reproducing_command,
     run_view_trajectory,
+    undecided_states,
 )
 from rgbgrasp_env.protocol import read_jsonl, run_benchmark
 from rgbgrasp_env.protocol.config import load_config
@@ -202,6 +203,16 @@ def test_states_whose_views_cannot_be_captured_get_no_decision(states_file, tmp_
     captured = capsys.readouterr()
     assert "no decision, the views cannot be captured: " in captured.out
     assert "2 decisions not made: the views of 2 states cannot be captured" in captured.err
+
+
+def test_undecided_states_are_counted_in_each_variants_cells(states_file):
+    states = read_states(states_file)
+    assert {(s.scene, s.materials) for s in states} == {("pile", "mixed")} and len(states) == 2
+    line = {"scene": "pile", "materials": "mixed"}
+    lines = [{**line, "variant": "a", "state": states[0].id}]
+    lines += [{**line, "variant": "b", "state": s.id} for s in states]
+    lines += [{"variant": "c", "state": "elsewhere", "scene": "packed", "materials": "mixed"}]
+    assert undecided_states(lines, states) == {"a": (1, 2)}  # c decided no cell of these
 
 
 def test_decision_log_prices_what_is_left_per_variant(tmp_path, capsys):

@@ -107,3 +107,24 @@ def test_cells_can_be_picked_and_the_view_trajectory_is_shown(tmp_path):
     assert by[("360", "all")]["views_along"] == "circular-360"
     with pytest.raises(SystemExit, match="holds no decisions of rgbgrasp in the cells asked"):
         main([*entries, "--materials", "specular", "--out", str(out)])
+
+
+def test_pairs_add_single_comparisons(tmp_path, capsys):
+    arc = _run_dir(tmp_path, "arc", 12, {"rgbgrasp": "ssaa", "fused": "saaa", "gt": "ssss"})
+    out = tmp_path / "out"
+    entries = [f"rgbgrasp={arc}:rgbgrasp", f"fused={arc}:fused", f"ceiling={arc}:gt"]
+    args = [x for e in entries for x in ("--entry", e)] + ["--out", str(out)]
+    main([*args, "--against", "ceiling", "--pair", "rgbgrasp=fused", "--pair", "fused=ceiling"])
+    paired = json.loads((out / "decision_observations_paired.json").read_text())["rows"]
+    pairs = [(r["entry"], r["against"]) for r in paired if r["scene"] == "all"]
+    # The --against rows first, then each pair not already among them, once.
+    assert pairs == [("rgbgrasp", "ceiling"), ("fused", "ceiling"), ("rgbgrasp", "fused")]
+    (mine,) = [r for r in paired if r["scene"] == "all" and r["against"] == "fused"]
+    assert mine["difference"] == pytest.approx(2 / 4 - 1 / 4, abs=1e-4)
+    main([*args, "--pair", "rgbgrasp=fused"])  # a pair alone: no default --against
+    paired = json.loads((out / "decision_observations_paired.json").read_text())["rows"]
+    assert {(r["entry"], r["against"]) for r in paired} == {("rgbgrasp", "fused")}
+    for bad, message in [("rgbgrasp", "LABEL=AGAINST"), ("rgbgrasp=vgn", "names no entry")]:
+        with pytest.raises(SystemExit):
+            main([*args, "--pair", bad])
+        assert message in capsys.readouterr().err
