@@ -52,16 +52,31 @@ def key_labels(key: RoundKey) -> dict[str, Any]:
 
 @functools.cache
 def machine_description() -> str:
-    """CPU model and core count of this machine, e.g. 'Intel Xeon ..., 2 cores, Linux'."""
-    model = platform.processor() or platform.machine()
+    """CPU, core count and system of this machine, e.g. 'AMD EPYC (family 26, model 2), 2
+    cores, Linux' (`cpu_name`)."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
+        cpuinfo = Path("/proc/cpuinfo").read_text()
     except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores, {platform.system()}"
+        cpuinfo = ""
+    name = cpu_name(cpuinfo, platform.processor() or platform.machine())
+    return f"{name}, {os.cpu_count()} cores, {platform.system()}"
+
+
+def cpu_name(cpuinfo: str, fallback: str) -> str:
+    """The first processor's model name in `cpuinfo` (/proc/cpuinfo's text; `fallback` without
+    one), with its family and model numbers where given: a virtual machine's name may say only
+    'AMD EPYC', which two hosts more than twice apart in speed shared here."""
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, sep, value = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip(), value.strip())
+        elif fields:
+            break  # the first processor's block is enough
+    name = fields.get("model name", fallback)
+    if "cpu family" in fields and "model" in fields:
+        name += f" (family {fields['cpu family']}, model {fields['model']})"
+    return name
 
 
 def moved_objects_line(moved: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
