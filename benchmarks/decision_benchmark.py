@@ -67,7 +67,6 @@ from rgbgrasp_env.protocol.config import (
     config_from_json,
     config_to_json,
     field_docs,
-    trajectory_file_entry,
 )
 from rgbgrasp_env.protocol.decision_states import (
     ALL,
@@ -98,7 +97,7 @@ from rgbgrasp_env.protocol.statistics import (
     round4,
     round_interval,
 )
-from rgbgrasp_env.trajectories import load_trajectory_file
+from rgbgrasp_env.trajectories import load_trajectory_file, trajectory_label
 
 ROOT = Path(__file__).resolve().parent.parent
 STATES_FILE = ROOT / "benchmarks" / "decision_states.jsonl"
@@ -191,9 +190,10 @@ def view_trajectory_config(
     poses = None
     try:
         if spec.lower().endswith(".npy"):
-            label, path = trajectory_file_entry(spec)
+            path = Path(spec).expanduser().resolve()
             poses = load_trajectory_file(path)
-            config = dataclasses.replace(config, trajectory_files={label: path})
+            label = trajectory_label(poses)
+            config = dataclasses.replace(config, trajectory_files={label: str(path)})
         else:
             label = spec
         dataclasses.replace(config, trajectories=(label,))  # the config checks the name
@@ -366,8 +366,7 @@ class DecisionLog:
     ) -> None:
         self.file = open(path, "a")
         self.errors, self.count, self.total = 0, done_before, done_before + total
-        self.refused: list[str] = []
-        """States whose views could not be captured (`CAPTURE_REFUSED_KEY`)."""
+        self.refused: list[str] = []  # states whose views could not be captured
         self.successes: Counter[str] = Counter()
         self.decided: Counter[str] = Counter()
         self.to_make = Counter(variants) if variants is not None else None
