@@ -725,6 +725,13 @@ def report(run_dir: Path, states: Sequence[DecisionState], results: Path, chosen
     lines = [x for x in read_jsonl(run_dir / "decisions.jsonl") if x["state"] in ids]
     if not lines:
         raise SystemExit(f"{run_dir} holds no decision on these states yet")
+    if not any(x["variant"] == chosen for x in lines):
+        print(
+            f"{run_dir} holds no variant {chosen!r} (--chosen): no row is marked as the agent's "
+            "default; give --chosen VARIANT to mark one of its variants",
+            file=sys.stderr,
+            flush=True,
+        )
     cells = _cells(states)
     machines = "; ".join(sorted({x["machine"] for x in lines}))
     composition = " ".join(

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from benchmarks.decision_benchmark import (
+    CHOSEN,
     VIEW_POSES_FILE,
     DecisionLog,
     load_run_config,
@@ -139,6 +140,7 @@ def test_states_seen_along_another_trajectory_keep_it_through_resume_and_verify(
     assert "--view-trajectory circular-360" in command and "--materials" not in command
     # Had the run decided other cells than all of its pool's, the command would name them.
     assert "--materials diffuse" in reproducing_command(out, [{**line, "materials": "diffuse"}])
+    assert f"holds no variant {CHOSEN!r} (--chosen)" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="other settings"):
         main([*common, "--resume"])  # the pool's own trajectory: another observation
     main([*common, "--view-trajectory", "circular-360", "--resume"])
