@@ -386,34 +386,24 @@ class DecisionLog:
 
     def on_done(self, task: tuple[str, str], line: dict) -> None:
         name = line["variant"]
-        if CAPTURE_REFUSED_KEY in line:
-            self.refused.append(line["state"])
-            self.count += 1
-            if self.to_make is not None:
-                self.to_make[name] -= 1
-            tqdm.write(
-                f"[{self.count}/{self.total}] {name} {line['state']}: no decision, the views "
-                f"cannot be captured: {line[CAPTURE_REFUSED_KEY]}",
-                file=sys.stdout,
-            )
-            self.bar.update(1)
-            return
-        self.file.write(json.dumps(line) + "\n")
-        self.file.flush()
-        self.decided[name] += 1
-        self.successes[name] += line["outcome"] == "success"
-        kind = f" ({line['kind']})" if line["outcome"] == "failure" and line["kind"] else ""
         self.count += 1
-        left = ""
         if self.to_make is not None:
             self.to_make[name] -= 1
-            self.wall_s[name] += line["wall_s"]
-            left = f" | ~{duration_text(self.seconds_left())} left"
-        tqdm.write(
-            f"[{self.count}/{self.total}] {name} {line['state']}: "
-            f"{line['outcome']}{kind}, {line['wall_s']:.1f} s{left}",
-            file=sys.stdout,
-        )
+        if CAPTURE_REFUSED_KEY in line:
+            self.refused.append(line["state"])
+            said = f"no decision, the views cannot be captured: {line[CAPTURE_REFUSED_KEY]}"
+        else:
+            self.file.write(json.dumps(line) + "\n")
+            self.file.flush()
+            self.decided[name] += 1
+            self.successes[name] += line["outcome"] == "success"
+            kind = f" ({line['kind']})" if line["outcome"] == "failure" and line["kind"] else ""
+            left = ""
+            if self.to_make is not None:
+                self.wall_s[name] += line["wall_s"]
+                left = f" | ~{duration_text(self.seconds_left())} left"
+            said = f"{line['outcome']}{kind}, {line['wall_s']:.1f} s{left}"
+        tqdm.write(f"[{self.count}/{self.total}] {name} {line['state']}: {said}", file=sys.stdout)
         self.bar.update(1)
         self.bar.set_postfix_str(
             ", ".join(f"{n} {self.successes[n]}/{d}" for n, d in self.decided.items())

@@ -140,13 +140,10 @@ def approach_trajectory(
     poses = np.stack(
         [_arc_pose(target, config.radius, h, a) for a, h in zip(azimuths, heights, strict=True)]
     )
-    default_arc = TrajectoryConfig.approach_arc_deg
-    name = "approach" if config.approach_arc_deg == default_arc else _approach_arc_name(config)
+    name = f"{APPROACH_ARC_FAMILY}-{config.approach_arc_deg:g}"
+    if config.approach_arc_deg == TrajectoryConfig.approach_arc_deg:
+        name = "approach"
     return CameraTrajectory(name, poses, config.approach_arc_deg)
-
-
-def _approach_arc_name(config: TrajectoryConfig) -> str:
-    return f"{APPROACH_ARC_FAMILY}-{config.approach_arc_deg:g}"
 
 
 def circular_trajectory(
