@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import policy_args
+from benchmarks.help_format import add_config_option, compact_parser
 from benchmarks.policy_args import (
     add_policy_arguments,
     build_policies,
@@ -46,9 +47,9 @@ from rgbgrasp_env.protocol import (
     trajectory_file_entry,
 )
 from rgbgrasp_env.protocol import run_benchmark as run_protocol
-from rgbgrasp_env.protocol.config import field_docs
 
-RUNS_DIR = Path(__file__).resolve().parent.parent / "runs" / "clutter_removal"
+RUNS_DIR = Path("runs") / "clutter_removal"
+"""Where a run without --out goes: relative to the current directory."""
 DEFAULT_METHODS = ("rgbgrasp", "rgbd-single", "rgbd-fused", "gt-depth")
 CONFIG_FLAGS = (
     "scenes",
@@ -64,7 +65,8 @@ CONFIG_FLAGS = (
     "object_set",
     "rmse_stride",
 )
-"""The `ProtocolConfig` fields that are options of their own (docstrings as help)."""
+"""The `ProtocolConfig` fields that are options of their own (their docstrings are the manual,
+`help_format.add_config_option` gives each its one-line help)."""
 POLICY_FLAGS = (*policy_args.POLICY_FLAGS, "trajectory")
 """The options that build the config's policies and trajectory files."""
 
@@ -107,60 +109,52 @@ def parse_args(
     field, and `--resume` must refuse every config option that was given, which needs to know
     what was given rather than the values a dataclass parser fills in. The help of the config's
     own options is still its field docstrings."""
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.clutter_removal",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    parser = compact_parser(
+        "rgbgrasp-benchmark",
+        __doc__.split("\n\n")[0],
         epilog=(
-            "A bare run plays the default methods (rgbgrasp rgbd-single rgbd-fused gt-depth)\n"
-            "on pile and packed, diffuse and mixed, the approach trajectory, 20 rounds per\n"
-            "cell: 320 rounds, many hours on a CPU. Try --materials mixed --rounds 2 first."
+            f"A bare run plays {' '.join(DEFAULT_METHODS)} on every default cell, 20 rounds\n"
+            "each: 320 rounds, many hours on a CPU. Try --materials mixed --rounds 2 first."
         ),
     )
     add_policy_arguments(parser, DEFAULT_METHODS)
     cells = parser.add_argument_group("cells and rounds (rgbgrasp_env.protocol.ProtocolConfig)")
-    docs = field_docs(ProtocolConfig)
     defaults = ProtocolConfig()
     for name in CONFIG_FLAGS:
-        flag = "--" + name.replace("_", "-")
-        default = getattr(defaults, name)
-        help_text = f"{docs[name]} (default: {_shown(default)})"
-        if isinstance(default, tuple):
-            kind = int if name == "image_size" else str
-            nargs = 2 if name == "image_size" else "+"
-            cells.add_argument(flag, nargs=nargs, type=kind, help=help_text)
-        else:
-            cells.add_argument(flag, type=type(default), help=help_text)
+        add_config_option(cells, name, getattr(defaults, name))
     cells.add_argument(
         "--trajectory",
         action="append",
         default=[],
         type=Path,
         metavar="PATH.npy",
-        help="a (V, 4, 4) .npy of camera-to-world poses (OpenCV, metres); repeatable; recorded "
-        "as user-<hash>",
+        help="(V, 4, 4) camera-to-world poses (OpenCV, m); repeatable",
     )
     run = parser.add_argument_group("running")
     run.add_argument(
         "--workers",
         type=int,
         default=1,
-        help="parallel worker processes (local) or actors (ray; 0 = one per cluster CPU)",
+        metavar="N",
+        help="worker processes (local) or actors (ray; 0: one per CPU)",
     )
     run.add_argument(
         "--backend",
         choices=BACKENDS,
         default="local",
-        help="local processes, or Ray tasks on the cluster ray.init() finds (RAY_ADDRESS)",
+        help="local processes, or Ray tasks (RAY_ADDRESS)",
     )
     run.add_argument(
         "--out",
         type=Path,
         default=None,
-        help="run directory (default: a new runs/clutter_removal/<policies>_<robot>_<time>)",
+        metavar="DIR",
+        help="run directory (a new one in ./runs/clutter_removal/)",
     )
-    run.add_argument("--resume", type=Path, default=None, help="continue this run directory")
-    run.add_argument("--max-rounds", type=int, default=None, help="stop after this many")
+    run.add_argument(
+        "--resume", type=Path, default=None, metavar="DIR", help="continue this run directory"
+    )
+    run.add_argument("--max-rounds", type=int, default=None, metavar="N", help="stop after N")
     args = parser.parse_args(argv)
     given = [
         name for name in (*CONFIG_FLAGS, *POLICY_FLAGS) if getattr(args, name) not in (None, [])
@@ -186,10 +180,6 @@ def parse_args(
     except ValueError as error:
         parser.error(str(error))
     return config, args
-
-
-def _shown(value: Any) -> str:
-    return " ".join(map(str, value)) if isinstance(value, tuple) else str(value)
 
 
 def run_name(config: ProtocolConfig) -> str:

@@ -51,13 +51,22 @@ NOTES = (
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="rgbgrasp-diagnose",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("run_dirs", type=Path, nargs="+")
     parser.add_argument("--methods", nargs="+", help="only these methods (default: all)")
     parser.add_argument("--all-rounds", action="store_true", help="not only the common scenes")
-    parser.add_argument("--out", type=Path, default=Path("runs/failures"))
-    parser.add_argument("--results", type=Path, default=RESULTS_DIR)
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/failures"), help="replay records (./runs/failures)"
+    )
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=RESULTS_DIR,
+        help=f"where the tables go (the committed {RESULTS_DIR.parent.name}/{RESULTS_DIR.name})",
+    )
     parser.add_argument("--name", default="clutter_removal_failures")
     parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args(argv)

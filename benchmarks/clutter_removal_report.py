@@ -9,7 +9,7 @@ cell.
 
 By default the tables go into the first run directory given (into `runs/report/` when that one
 lies in the committed `benchmarks/results/`); `--out DIR` puts them elsewhere, and `--publish`
-rebuilds the published tables in `benchmarks/results/` (what `benchmarks/paper_tables.sh`
+rebuilds the published tables in `benchmarks/results/` (what `benchmarks/scripts/paper_tables.sh`
 does; they record it as `--out benchmarks/results --name <name>`, the same thing spelled out,
 so that a rebuild from the same rounds leaves them byte for byte).
 
@@ -41,8 +41,9 @@ from rgbgrasp_env.protocol.records import load_runs
 from rgbgrasp_env.protocol.run_dir import AnotherConfigError, check_pooled_policies
 
 ROOT = Path(__file__).resolve().parent.parent
-UNCOMMITTED_DIR = ROOT / "runs" / "report"
-"""Where the tables of committed run directories go when no --out is given."""
+UNCOMMITTED_DIR = Path("runs") / "report"
+"""Where the tables of committed run directories go when no --out is given (relative to the
+current directory)."""
 DEFAULT_NAME = "clutter_removal"
 
 
@@ -73,12 +74,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     import sys
 
     parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="rgbgrasp-report",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("run_dirs", nargs="+", type=Path, help="run directories to pool")
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
-        "--out", type=Path, default=None, help="where the tables go (default: the first run dir)"
+        "--out",
+        type=Path,
+        default=None,
+        help="where the tables go (default: the first run dir; ./runs/report for a committed one)",
     )
     where.add_argument(
         "--publish",

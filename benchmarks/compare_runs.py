@@ -23,7 +23,9 @@ from rgbgrasp_env.protocol.records import load_runs
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="rgbgrasp-compare",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("reference", type=Path, help="the run directory taken as logged")
     parser.add_argument("rerun", type=Path, help="the run directory that reran its rounds")

@@ -226,7 +226,9 @@ def replay_logged(
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="rgbgrasp-demo",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--replay", type=Path, help="a benchmark run directory")
     parser.add_argument("--method", default="gt-depth", help="a built-in method (or the run's)")
@@ -236,7 +238,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--trajectory", default="approach")
     parser.add_argument("--round", type=int, default=0, help="round of the run (--replay)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (live)")
-    parser.add_argument("--out", type=Path, default=Path("runs/demo"))
+    parser.add_argument("--out", type=Path, default=Path("runs/demo"), help="(./runs/demo)")
     parser.add_argument(
         "--export",
         type=Path,

@@ -1,14 +1,20 @@
 """The policy options the benchmark command lines share, and the policy specs they build.
 
-`--methods` are methods of the built-in agent (`rgbgrasp_agent.policy.METHODS`), with `--detector`
-/ `--reconstructor` replacing a part of each by a registered name or a "module:attr" and
-`--detector-option` / `--reconstructor-option KEY=VALUE` adding keyword arguments (VALUE read as
-JSON or else kept as text; dotted keys such as `trainer.steps=300` passed through for the agent
-to resolve); a method with replaced parts is recorded as the variant `<method>+<part>`
-(`variant_name`). `--policy [NAME=]MODULE:ATTR` is any callable that takes the workspace and
-returns a policy; `--policy-config FILE.json` holds keyword arguments for every policy's factory
-(the command line's options win). `benchmarks.clutter_removal` and
-`benchmarks.decision_benchmark` both take them.
+`--methods` are methods of the built-in agent (`rgbgrasp_agent.policy.METHODS`: rgbgrasp,
+rgbgrasp-no-rank, instant-ngp, rgbd-single, rgbd-fused, gt-depth and any registered; the
+command's default methods unless `--policy` is given), with `--detector` / `--reconstructor`
+replacing a part of each by a registered name or a "module:attr" (a reconstructor that takes
+`inner` wraps the method's own) and `--detector-option` / `--reconstructor-option KEY=VALUE`
+adding keyword arguments (VALUE read as JSON or else kept as text; dotted keys such as
+`trainer.steps=300` passed through for the agent to resolve); a method with replaced parts is
+recorded as the variant `<method>+<part>` (`variant_name`). `--nerf-steps N` is the NeRF
+methods' `--reconstructor-option steps=N`. `--variant NAME` names the one method given when it
+runs with other options (e.g. rgbgrasp-150-steps with `--nerf-steps 150`). `--policy
+[NAME=]MODULE:ATTR` is any callable that takes the workspace and returns a policy, named ATTR
+in the records unless NAME= is given; `--policy-config FILE.json` holds a JSON object of keyword
+arguments for every policy's factory (for `--methods`: detector, detector_options,
+reconstructor, reconstructor_options, select; the command line's options win).
+`benchmarks.clutter_removal` and `benchmarks.decision_benchmark run` both take them.
 """
 
 from __future__ import annotations
@@ -42,31 +48,29 @@ POLICY_FLAGS = (
 def add_policy_arguments(
     parser: argparse.ArgumentParser, default_methods: Sequence[str]
 ) -> argparse._ArgumentGroup:
-    """Add the "policies" options (`POLICY_FLAGS`) to `parser`; `build_policies` reads them."""
+    """Add the "policies" options (`POLICY_FLAGS`) to `parser`; `build_policies` reads them.
+    Their help is one line each: the module docstring explains them."""
     pols = parser.add_argument_group("policies")
     pols.add_argument(
         "--methods",
         nargs="+",
         metavar="NAME",
-        help="methods of the built-in agent (rgbgrasp_agent.policy.METHODS: rgbgrasp, "
-        "rgbgrasp-no-rank, instant-ngp, rgbd-single, rgbd-fused, gt-depth and any registered); "
-        f"default {' '.join(default_methods)} unless --policy is given",
+        help=f"built-in methods (rgbgrasp_agent.policy.METHODS; {len(default_methods)} by default)",
     )
     pols.add_argument(
         "--policy",
         action="append",
         default=[],
         metavar="[NAME=]MODULE:ATTR",
-        help="a callable (workspace, **options) -> policy; repeatable; named ATTR in the "
-        "records unless NAME= is given",
+        help="your callable (workspace, **options) -> policy; repeatable",
     )
     pols.add_argument(
-        "--detector", metavar="NAME_OR_MODULE:ATTR", help="replaces each method's detector"
+        "--detector", metavar="NAME_OR_MOD:ATTR", help="replaces each method's detector"
     )
     pols.add_argument(
         "--reconstructor",
-        metavar="NAME_OR_MODULE:ATTR",
-        help="replaces each method's reconstructor (one taking `inner` wraps it)",
+        metavar="NAME_OR_MOD:ATTR",
+        help="replaces each method's reconstructor",
     )
     for part in ("detector", "reconstructor"):
         pols.add_argument(
@@ -74,21 +78,19 @@ def add_policy_arguments(
             action="append",
             default=[],
             metavar="KEY=VALUE",
-            help=f"keyword argument of the methods' {part}; repeatable; VALUE is JSON or text; "
-            "dotted keys (trainer.steps=300) go through as they are",
+            help=f"keyword argument of the {part}; repeatable",
         )
     pols.add_argument(
         "--policy-config",
         type=Path,
         metavar="FILE.json",
-        help="a JSON object of keyword arguments for every policy's factory (for --methods: "
-        "detector, detector_options, reconstructor, reconstructor_options, select)",
+        help="keyword arguments of every policy's factory, as a JSON object",
     )
     pols.add_argument(
         "--nerf-steps",
         type=int,
-        help="training steps per NeRF reconstruction (the NeRF methods' "
-        "--reconstructor-option steps=N)",
+        metavar="N",
+        help="training steps per NeRF reconstruction",
     )
     pols.add_argument(
         "--nerf-warm-start-steps",
@@ -99,9 +101,7 @@ def add_policy_arguments(
     pols.add_argument(
         "--variant",
         metavar="NAME",
-        help="the records' name of the one method given, run with other options (e.g. "
-        "rgbgrasp-150-steps with --nerf-steps 150); default: the method's name, "
-        "<method>+<part> where a part is replaced",
+        help="the records' name of the one method given",
     )
     return pols
 

@@ -21,10 +21,13 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
 
 def invoked_command() -> str:
-    """The command line that runs this process, as a user would type it from the repo root."""
+    """The command line that runs this process, as a user would type it: a console script by its
+    name (`rgbgrasp-report ...`), a module of this repository as `python -m` from its root."""
     script = Path(sys.argv[0]).resolve()
     root = Path(__file__).resolve().parent.parent
-    if script.is_relative_to(root) and script.suffix == ".py":
+    if script.name.startswith("rgbgrasp-") and script.suffix == "":  # a console script
+        head = [script.name]
+    elif script.is_relative_to(root) and script.suffix == ".py":
         module = ".".join(script.relative_to(root).with_suffix("").parts)
         head = ["python", "-m", module]
     else:
@@ -51,8 +54,9 @@ def write_results(
     from logs that several machines wrote); by default, `machine_description()`. `command` is
     the command that reproduces the figures; by default, this process's (`invoked_command`).
 
-    When the JSON already there holds the same command, machine and rows, its date is kept:
-    rewriting a finished run's summary does not move the date the figures were measured on."""
+    When the JSON already there holds the same machine and rows, its date is kept: rewriting a
+    finished run's summary, or the same figures under a command spelt anew (a renamed module or
+    subcommand), does not move the date the figures were measured on."""
     out_dir.mkdir(parents=True, exist_ok=True)
     result = {
         "command": command or invoked_command(),
@@ -69,12 +73,12 @@ def write_results(
 
 
 def _date_of_same_figures(path: Path, result: dict) -> str | None:
-    """The date in `path` if it holds `result`'s command, machine and rows, else None."""
+    """The date in `path` if it holds `result`'s machine and rows, else None."""
     try:
         stored = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    same = all(stored.get(k) == result[k] for k in ("command", "machine", "rows"))
+    same = all(stored.get(k) == result[k] for k in ("machine", "rows"))
     return stored.get("date") if same else None
 
 

@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 D=runs/depth_prior
 DATA="$D/data"
-dataset() { python -m benchmarks.depth_prior_data "$@"; }
+dataset() { python -m benchmarks.depth_prior.depth_prior_data "$@"; }
 trainer() { python -m rgbgrasp_agent.depth_prior.train "$@"; }
 
 # Data: environment renders of the train split (two processes), procedural scenes, and
@@ -49,4 +49,4 @@ trainer --data "$DATA/env_train" --run-dir "$D/v5_rank" --init-from "$D/v3_rank/
 
 python -m rgbgrasp_agent.depth_prior.export --run-dir "$D/v5_rank" \
   --out rgbgrasp_agent/depth_prior/weights/depthnet_v1.pt
-python -m benchmarks.depth_prior_eval --data "$DATA/env_test"
+python -m benchmarks.depth_prior.depth_prior_eval --data "$DATA/env_test"

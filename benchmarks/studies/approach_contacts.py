@@ -44,13 +44,14 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from benchmarks.results_file import write_results
-from benchmarks.studies.grasp_disturbance import (
+from benchmarks.decision.draws import NO_FLOOR_AGENT_DRAWS
+from benchmarks.decision.replays import (
     read_records,
+    records_config,
     replay_all,
     replay_study_parser,
-    run_config,
 )
+from benchmarks.results_file import write_results
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig
 from rgbgrasp_env.protocol.decision_states import DecisionState, read_states, restore
 from rgbgrasp_env.protocol.diagnosis import diagnose_grasp, logged_grasp, true_surfaces
@@ -60,17 +61,8 @@ from rgbgrasp_env.protocol.statistics import proportion_ci95, round4, round_inte
 
 NAME = "approach_contacts"
 REPLAYS_FILE = f"{NAME}_replays.jsonl"
-DEFAULT_DRAWS = (
-    "rgbgrasp",
-    "rgbgrasp-rerun",
-    "rgbgrasp-seed-1",
-    "rgbgrasp-seed-2",
-    "rgbgrasp-fused-mlp",
-)
-"""The decision benchmark's draws of the default agent before the thin-wall floor became its
-default (`decision_benchmark_fits.md`)."""
-GROUPS = {"rgbgrasp (5 draws, no floor)": DEFAULT_DRAWS}
-VARIANTS = (*DEFAULT_DRAWS, "gt-depth", "rgbd-fused")
+GROUPS = {"rgbgrasp (5 draws, no floor)": NO_FLOOR_AGENT_DRAWS}
+VARIANTS = (*NO_FLOOR_AGENT_DRAWS, "gt-depth", "rgbd-fused")
 PAD_TOLERANCE_MM = 1.5
 """A touch within this of a finger's inner face (|y| = width / 2) is on the pad."""
 
@@ -249,7 +241,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.limit is not None:
         collisions = collisions[: args.limit]
     states = {s.id: s for s in read_states(args.states)}
-    config = run_config(args.records, args.states)
+    config = records_config(args.records, args.states)
     log = args.out / REPLAYS_FILE
     lines = replay_all(collisions, states, config, log, replay_record, progress_line)
     machines = "; ".join(sorted({x["machine"] for x in lines})) or None

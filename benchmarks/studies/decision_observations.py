@@ -5,7 +5,7 @@ along), set side by side and paired by state.
 A decision-benchmark run directory holds one observation (`decision_benchmark.open_run_dir`
 refuses another), so a capture setting is decided in a run directory of its own, e.g.
 
-    python -m benchmarks.decision_benchmark --methods rgbgrasp --num-views 24 \
+    python -m benchmarks.decision_benchmark run --methods rgbgrasp --num-views 24 \
         --out benchmarks/results/runs/decision_benchmark_24_views \
         --results benchmarks/results/decision_benchmark_24_views --chosen rgbgrasp --resume
 
@@ -38,8 +38,8 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
-from benchmarks.decision_benchmark import VIEW_TRAJECTORY_KEY
-from benchmarks.decision_draws import successes_per_state
+from benchmarks.decision.draws import successes_per_state
+from benchmarks.decision.run_dir import VIEW_TRAJECTORY_KEY
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import read_jsonl
 from rgbgrasp_env.protocol.decision_states import ALL, in_cell

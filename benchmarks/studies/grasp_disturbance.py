@@ -43,25 +43,25 @@ grasp, settle and the environment's capture after the step).
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.decision_benchmark import ALL, RUN_DIR, STATES_FILE, in_cell
-from benchmarks.results_file import RESULTS_DIR, write_results
-from rgbgrasp_env.protocol import ProtocolConfig, RoundRunner, read_jsonl
-from rgbgrasp_env.protocol.config import config_from_json
-from rgbgrasp_env.protocol.decision_states import DecisionState, read_states, restore
-from rgbgrasp_env.protocol.records import machine_description, moved_objects_line, reopen_jsonl
+from benchmarks.decision.replays import (
+    read_records,
+    records_config,
+    replay_all,
+    replay_study_parser,
+)
+from benchmarks.results_file import write_results
+from rgbgrasp_env.protocol.decision_states import ALL, DecisionState, in_cell, read_states, restore
+from rgbgrasp_env.protocol.records import machine_description, moved_objects_line
 from rgbgrasp_env.protocol.replay import compared, logged_action
 from rgbgrasp_env.protocol.statistics import proportion_ci95, round4, round_interval
 
 NAME = "grasp_disturbance"
 REPLAYS_FILE = f"{NAME}_replays.jsonl"
-RECORDS_FILE = RUN_DIR / "decisions.jsonl"
 VARIANTS = ("gt-depth", "rgbd-fused", "rgbgrasp")
 REFERENCE = "gt-depth"
 """The variant whose success measures how hard a state is."""
@@ -69,29 +69,6 @@ MOVED_M = 0.01
 """An other object counts as moved when it moved more than this (metres)."""
 OUTCOMES = ("success", "failure")
 DECISIONS = ("first", "later", ALL)
-
-
-# -- inputs ----------------------------------------------------------------------------------------
-
-
-def read_records(path: Path, variants: Sequence[str]) -> list[dict]:
-    """The complete decision lines of `variants` (a torn last line is skipped)."""
-    return [x for x in read_jsonl(path) if x["variant"] in variants]
-
-
-def run_config(records_path: Path, states_path: Path) -> ProtocolConfig:
-    """The environment settings the decisions were made in (the run directory's config.json),
-    after checking that they were made on the states of `states_path`."""
-    stored = json.loads((records_path.parent / "config.json").read_text())
-    digest = hashlib.sha256(states_path.read_bytes()).hexdigest()
-    if stored["states_sha256"] != digest:
-        raise SystemExit(f"{records_path} holds decisions on other states than {states_path}")
-    return config_from_json(stored["environment"])
-
-
-def replay_key(line: Mapping[str, Any]) -> tuple[str, str, str]:
-    """(variant, state, logged grasp): a record and its replay line share it."""
-    return line["variant"], line["state"], json.dumps(line["grasp_pose"])
 
 
 # -- replaying -------------------------------------------------------------------------------------
@@ -127,40 +104,6 @@ def progress_line(count: int, total: int, line: Mapping[str, Any]) -> str:
         f"{sum(d > MOVED_M for d in far)} moved > {MOVED_M:g} m, largest "
         f"{max(far, default=0.0):.3f} m, {line['wall_s']:.1f} s"
     )
-
-
-def replay_all(
-    records: Sequence[dict],
-    states: Mapping[str, DecisionState],
-    config: ProtocolConfig,
-    log: Path,
-    replay: Callable[[Any, DecisionState, Mapping[str, Any]], dict] = replay_record,
-    progress: Callable[[int, int, Mapping[str, Any]], str] = progress_line,
-) -> list[dict]:
-    """Replay the records `log` does not hold yet (`replay(env, state, record)` gives a line
-    keyed as its record by `replay_key`), appending a line each as it finishes and printing
-    `progress(count, total, line)`; every replay line of `records` (old and new)."""
-    lines = reopen_jsonl(log)
-    wanted = {replay_key(r) for r in records}
-    done = {replay_key(x): x for x in lines if replay_key(x) in wanted}
-    todo = [r for r in records if replay_key(r) not in done]
-    print(f"{log}: {len(done)} replays held, {len(todo)} to run", flush=True)
-    runner = RoundRunner(config)
-    start = time.perf_counter()
-    try:
-        with open(log, "a") as f:
-            for count, record in enumerate(todo, 1):
-                state = states[record["state"]]
-                line = replay(runner.env(*state.cell), state, record)
-                f.write(json.dumps(line) + "\n")
-                f.flush()
-                done[replay_key(line)] = line
-                print(progress(count, len(todo), line), flush=True)
-    finally:
-        runner.close()
-    if todo:
-        print(f"{len(todo)} replays in {time.perf_counter() - start:.0f} s", flush=True)
-    return [done[replay_key(r)] for r in records]
 
 
 # -- the tables ------------------------------------------------------------------------------------
@@ -288,20 +231,6 @@ def report(
 # -- the command line ------------------------------------------------------------------------------
 
 
-def replay_study_parser(
-    module: str, doc: str, variants: Sequence[str], limit_help: str
-) -> argparse.ArgumentParser:
-    """The command line of a study that replays logged decisions of the decision benchmark:
-    which variants, the decision records, the frozen states, a limit and the results folder."""
-    parser = argparse.ArgumentParser(prog=f"python -m {module}", description=doc.split("\n\n")[0])
-    parser.add_argument("--variants", nargs="+", default=list(variants))
-    parser.add_argument("--records", type=Path, default=RECORDS_FILE, help="(%(default)s)")
-    parser.add_argument("--states", type=Path, default=STATES_FILE, help="(%(default)s)")
-    parser.add_argument("--limit", type=int, default=None, help=limit_help)
-    parser.add_argument("--out", type=Path, default=RESULTS_DIR, help="(%(default)s)")
-    return parser
-
-
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = replay_study_parser(
         "benchmarks.studies.grasp_disturbance", __doc__, VARIANTS, "only the first N grasps"
@@ -322,8 +251,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"{len(records) - len(grasps)} 'no grasp' decisions not replayed", flush=True)
     if args.limit is not None:
         grasps = grasps[: args.limit]
-    config = run_config(args.records, args.states)
-    lines = replay_all(grasps, states, config, args.out / REPLAYS_FILE)
+    config = records_config(args.records, args.states)
+    log = args.out / REPLAYS_FILE
+    lines = replay_all(grasps, states, config, log, replay_record, progress_line)
     print(f"{sum(not x['matches'] for x in lines)} of {len(lines)} replays did not end as logged")
     path = report(lines, records, args.out)
     print(path.with_suffix(".md").read_text())

@@ -37,8 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.decision_benchmark import (
-    ALL,
+from benchmarks.decision.run_dir import (
     RUN_DIR,
     STATES_FILE,
     load_run_config,
@@ -46,7 +45,7 @@ from benchmarks.decision_benchmark import (
 )
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol import PolicySpec, RoundRunner, read_jsonl
-from rgbgrasp_env.protocol.decision_states import DecisionState, read_states, restore
+from rgbgrasp_env.protocol.decision_states import ALL, DecisionState, read_states, restore
 from rgbgrasp_env.protocol.executors import share_cores
 from rgbgrasp_env.protocol.records import machine_description, reopen_jsonl
 from rgbgrasp_env.protocol.statistics import round4

@@ -8,14 +8,14 @@ is at most `rank_min_prior_gap`. This study draws such pairs on rendered test-sp
 gap, how many pairs the loss keeps, the share of those the prior orders against the true depth
 (true gaps over 1 mm), and the share of kept pairs whose true gap is under 1 cm (the rims and
 walls a hand grazes) with the error rate among them. Beside the learned prior it scores the
-ground-truth stand-in of `benchmarks.nerf_reconstruction --prior stand-in`
+ground-truth stand-in of `benchmarks.reconstruction.nerf_reconstruction --prior stand-in`
 (`stand_in_prior`: the true depth's square root, smoothly distorted, with noise): about the
 ceiling any prior could reach.
 
     python -m benchmarks.studies.prior_pair_order --shards 8
 
 Writes `benchmarks/results/prior_pair_order.{json,md}`. The views come from the shards of
-`benchmarks.depth_prior_eval` (its docstring gives the command that renders them).
+`benchmarks.depth_prior.depth_prior_eval` (its docstring gives the command that renders them).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.nerf_reconstruction import stand_in_prior
+from benchmarks.reconstruction.nerf_reconstruction import stand_in_prior
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_agent.depth_prior import load_depth_prior
 from rgbgrasp_agent.depth_prior.dataset import iter_shards, shard_paths
@@ -141,7 +141,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     shards = shard_paths([args.data])[: args.shards]
     if not shards:
-        parser.error(f"{args.data}: no shards (render them: see benchmarks.depth_prior_eval)")
+        parser.error(
+            f"{args.data}: no shards (render them: see benchmarks.depth_prior.depth_prior_eval)"
+        )
     torch.set_num_threads(1)
     counts, views = count_pairs(load_depth_prior(args.weights), shards, args.patches, args.seed)
     path = write_results(

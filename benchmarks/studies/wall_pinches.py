@@ -32,16 +32,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.decision_benchmark import (
-    RUN_DIR,
-    STATES_FILE,
-    DecisionLog,
-    DecisionWorker,
-    read_variant_specs,
-)
+from benchmarks.decision.draws import NO_FLOOR_AGENT_DRAWS
+from benchmarks.decision.replays import records_config
+from benchmarks.decision.run_dir import RUN_DIR, STATES_FILE, read_variant_specs
+from benchmarks.decision.worker import DecisionLog, DecisionWorker
 from benchmarks.results_file import RESULTS_DIR, write_results
-from benchmarks.studies.approach_contacts import DEFAULT_DRAWS
-from benchmarks.studies.grasp_disturbance import run_config
 from rgbgrasp_agent.grasping.antipodal import AntipodalDetectorConfig
 from rgbgrasp_env.protocol import PolicySpec, read_jsonl
 from rgbgrasp_env.protocol.decision_states import read_states
@@ -72,7 +67,7 @@ FULL_RUNS = {
 }
 """Draws the decision benchmark ran on every state under the rule: draw -> its rule variant."""
 GROUPS = {
-    "rgbgrasp (5 draws, no floor)": DEFAULT_DRAWS,
+    "rgbgrasp (5 draws, no floor)": NO_FLOOR_AGENT_DRAWS,
     "gt-depth": ("gt-depth",),
     "rgbd-fused": ("rgbd-fused",),
 }
@@ -229,7 +224,7 @@ def decide_pinch_states(
     todo = [t for t in todo[:limit] if t not in held]
     print(f"{log}: {len(held)} decisions held, {len(todo)} to make", flush=True)
     if todo:
-        environment = run_config(records_path, states_path)
+        environment = records_config(records_path, states_path)
         config = dataclasses.replace(environment, policies=tuple(rules.values()))
         states = read_states(states_path)
         variants = [name for name, _ in todo]

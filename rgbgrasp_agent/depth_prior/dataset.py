@@ -7,8 +7,8 @@ from a function of the shard index alone, so an interrupted generation resumes b
 shards that exist, and the same command gives the same data.
 
 Rendering the pairs needs the environment, which the agent does not import: the renderer and
-its command line live in `benchmarks/depth_prior_data.py` (environment scenes of one object
-split, and the procedural scenes of `synthetic.py`).
+its command line live in `benchmarks/depth_prior/depth_prior_data.py` (environment scenes of one
+object split, and the procedural scenes of `synthetic.py`).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ capsules, ellipsoids) in diffuse, specular or transparent materials, seen by a f
 down at the workspace from a random pose. The depth of transparent objects is rendered with their
 alpha set to 1, so it sees them as solid, like the environment's ground truth. The scenes serve
 the tests (no dependency on the environment) and a pre-training set; the shipped prior is trained
-on environment renders (see `benchmarks/depth_prior_data.py`).
+on environment renders (see `benchmarks/depth_prior/depth_prior_data.py`).
 
 Rendering is headless: set `MUJOCO_GL=egl` (or `osmesa`) before importing mujoco.
 """

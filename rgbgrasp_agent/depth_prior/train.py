@@ -167,7 +167,7 @@ def _split_data(cfg: TrainConfig) -> tuple[list[Path], list[Path]]:
     paths = shard_paths(cfg.data)
     if not paths:
         raise FileNotFoundError(
-            f"no shards in {cfg.data}; render them with benchmarks.depth_prior_data"
+            f"no shards in {cfg.data}; render them with benchmarks.depth_prior.depth_prior_data"
         )
     if cfg.val_data is not None:
         return paths, shard_paths([cfg.val_data])

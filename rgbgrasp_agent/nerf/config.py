@@ -4,7 +4,7 @@ Every knob lives in a frozen dataclass with a docstring under each field; a pres
 ``NerfConfig`` value. ``preset(name, **overrides)`` returns one, with top-level overrides applied
 by ``dataclasses.replace`` (nested ones: build the sub-config and pass it).
 
-Presets (the methods the benchmark compares, sized for a 2-core CPU, see benchmarks/nerf_*.py):
+Presets (the methods the benchmark compares, sized for a 2-core CPU, see benchmarks/*/nerf_*.py):
 
 - ``rgbgrasp``: hash grid + one proposal field + depth rank loss against the monocular prior;
 - ``rgbgrasp-no-rank``: the same without the rank loss (the paper's ablation);
@@ -186,7 +186,7 @@ class NerfConfig:
     normalised unit) on top of the learned one: the known tabletop as a backstop, so that rays
     need no learned density to become opaque and the field only adds the objects. The presets
     set 1000 (all three alike): on the synthetic approach arc it cut the depth RMSE after 50
-    steps from 78 mm to 37 mm (benchmarks/nerf_reconstruction.py measures it on the env)."""
+    steps from 78 mm to 37 mm (benchmarks/reconstruction/nerf_reconstruction.py measures it)."""
 
 
 def _presets() -> dict[str, NerfConfig]:

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
+from benchmarks.decision.replays import RECORDS_FILE, read_records
 from benchmarks.studies.approach_contacts import REPLAYS_FILE, main, on_pad, rows
-from benchmarks.studies.grasp_disturbance import RECORDS_FILE, read_records
 from rgbgrasp_env.protocol.statistics import proportion_ci95, round_interval
 
 

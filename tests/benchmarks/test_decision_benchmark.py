@@ -10,17 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.decision_benchmark import (
-    CHOSEN,
+from benchmarks.decision.run_dir import (
     VIEW_POSES_FILE,
-    DecisionLog,
     load_run_config,
-    main,
     observation_arguments,
-    reproducing_command,
     run_view_trajectory,
-    undecided_states,
 )
+from benchmarks.decision.tables import CHOSEN, reproducing_command, undecided_states
+from benchmarks.decision.worker import DecisionLog
+from benchmarks.decision_benchmark import main
 from rgbgrasp_env.protocol import read_jsonl, run_benchmark
 from rgbgrasp_env.protocol.config import load_config
 from rgbgrasp_env.protocol.decision_states import read_states
@@ -40,7 +38,7 @@ def states_file(tmp_path_factory) -> Path:
     assert run_benchmark(LOGGED, run_dir) == 0
     path = run_dir / "states.jsonl"
     main(
-        ["--build-states", "--from-runs", str(run_dir), "--sources", "gt-depth", "rgbd-fused"]
+        ["build-states", "--from-runs", str(run_dir), "--sources", "gt-depth", "rgbd-fused"]
         + ["--scenes", "pile", "--materials", "mixed", "--first", "1", "--later", "0"]
         + ["--states", str(path)]
     )
@@ -57,11 +55,11 @@ def test_a_run_resumes_without_duplicates_and_writes_the_tables(states_file, tmp
     out, results = tmp_path / "run", tmp_path / "results"
     common = ["--states", str(states_file), "--out", str(out), "--results", str(results)]
     common += ["--methods", "gt-depth", "rgbd-fused", "--threads", "1", *OBSERVATION]
-    main([*common, "--max-decisions", "3"])  # cut short, as a crash would
+    main(["run", *common, "--max-decisions", "3"])  # cut short, as a crash would
     assert len(read_jsonl(out / "decisions.jsonl")) == 3
     with pytest.raises(SystemExit, match="--resume"):
-        main(common)
-    main([*common, "--resume"])
+        main(["run", *common])
+    main(["run", *common, "--resume"])
     lines = read_jsonl(out / "decisions.jsonl")
     pairs = [(x["variant"], x["state"]) for x in lines]
     assert len(pairs) == len(set(pairs)) == 4
@@ -69,13 +67,13 @@ def test_a_run_resumes_without_duplicates_and_writes_the_tables(states_file, tmp
     for x in lines:
         assert x["outcome"] in ("success", "failure", "no_grasp")
         assert (x["kind"] in KINDS) == (x["grasp_pose"] is not None)
-    main([*common, "--resume"])  # nothing left: no line added
+    main(["run", *common, "--resume"])  # nothing left: no line added
     assert len(read_jsonl(out / "decisions.jsonl")) == 4
 
     table = json.loads((results / "decision_benchmark.json").read_text())
     # the tables' command decides in this run directory again: its observation and --out
     assert table["command"] == " ".join(
-        ["python -m benchmarks.decision_benchmark --methods gt-depth rgbd-fused", *OBSERVATION]
+        ["python -m benchmarks.decision_benchmark run --methods gt-depth rgbd-fused", *OBSERVATION]
         + ["--out", str(out)]
     )
     rows = {(r["variant"], r["scene"]): r for r in table["rows"]}
@@ -96,24 +94,35 @@ def test_a_run_resumes_without_duplicates_and_writes_the_tables(states_file, tmp
     assert "| rgbd-fused | gt-depth | 2 |" in shown
 
     capsys.readouterr()
-    main(["--states", str(states_file), "--out", str(out), "--results", str(results)]
-         + ["--report-only", "--chosen", "rgbd-fused"])  # fmt: skip
+    main(["report", "--states", str(states_file), "--out", str(out), "--results", str(results)]
+         + ["--chosen", "rgbd-fused"])  # fmt: skip
     assert "| rgbd-fused | rgbd-fused | True |" in capsys.readouterr().out
 
 
 def test_a_run_dir_of_other_settings_is_refused(states_file, tmp_path):
     out = tmp_path / "run"
     common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
-    main([*common, "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])
+    main(["run", *common, "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])
     with pytest.raises(SystemExit, match="other settings"):
-        main([*common, "--methods", "gt-depth", "--resume", *OBSERVATION[:-2], "--robot", "panda"])
+        main(
+            [
+                "run",
+                *common,
+                "--methods",
+                "gt-depth",
+                "--resume",
+                *OBSERVATION[:-2],
+                "--robot",
+                "panda",
+            ]
+        )
 
 
 def test_a_run_dirs_environment_loads_as_it_was_decided_in(states_file, tmp_path):
     """`load_run_config` rebuilds the run's environment settings (its fingers too); the
     clutter-removal loader refuses the file instead of reading defaults from it."""
     out = tmp_path / "run"
-    main(["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
+    main(["run", "--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
          + ["--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])  # fmt: skip
     config = load_run_config(out)
     assert (config.num_views, config.image_size, config.robot) == (3, (48, 64), "flying")
@@ -129,8 +138,8 @@ def test_states_seen_along_another_trajectory_keep_it_through_resume_and_verify(
     common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
     common += ["--methods", "gt-depth", *OBSERVATION]
     with pytest.raises(SystemExit, match="--view-trajectory: unknown trajectory 'circle-9'"):
-        main([*common, "--view-trajectory", "circle-9"])
-    main([*common, "--view-trajectory", "circular-360", "--max-decisions", "1"])
+        main(["run", *common, "--view-trajectory", "circle-9"])
+    main(["run", *common, "--view-trajectory", "circular-360", "--max-decisions", "1"])
     assert run_view_trajectory(out) == "circular-360"
     assert load_run_config(out).num_views == 3  # the key is not a ProtocolConfig field
     (line,) = read_jsonl(out / "decisions.jsonl")
@@ -142,14 +151,14 @@ def test_states_seen_along_another_trajectory_keep_it_through_resume_and_verify(
     assert "--materials diffuse" in reproducing_command(out, [{**line, "materials": "diffuse"}])
     assert f"holds no variant {CHOSEN!r} (--chosen)" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="other settings"):
-        main([*common, "--resume"])  # the pool's own trajectory: another observation
-    main([*common, "--view-trajectory", "circular-360", "--resume"])
+        main(["run", *common, "--resume"])  # the pool's own trajectory: another observation
+    main(["run", *common, "--view-trajectory", "circular-360", "--resume"])
     capsys.readouterr()
-    main(["--states", str(states_file), "--out", str(out), "--verify", "gt-depth"])
+    main(["verify", "gt-depth", "--states", str(states_file), "--out", str(out)])
     assert "2 of 2 decisions made again as logged" in capsys.readouterr().out
     # Seen along the arc of the pool instead, the same states give other views.
     arc = tmp_path / "arc"
-    main([*common[:3], str(arc), *common[4:], "--max-decisions", "1"])
+    main(["run", *common[:3], str(arc), *common[4:], "--max-decisions", "1"])
     assert run_view_trajectory(arc) is None
     (arc_line,) = read_jsonl(arc / "decisions.jsonl")
     assert "views_along" not in arc_line and arc_line["state"] == line["state"]
@@ -169,8 +178,8 @@ def test_a_users_poses_as_view_trajectory_live_in_the_run_directory(states_file,
     common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
     common += ["--methods", "gt-depth", *OBSERVATION]
     with pytest.raises(SystemExit, match="--view-trajectory: .*missing.npy"):
-        main([*common, "--view-trajectory", str(tmp_path / "missing.npy")])
-    main([*common, "--view-trajectory", str(given), "--max-decisions", "1"])
+        main(["run", *common, "--view-trajectory", str(tmp_path / "missing.npy")])
+    main(["run", *common, "--view-trajectory", str(given), "--max-decisions", "1"])
     kept = out / VIEW_POSES_FILE
     np.testing.assert_array_equal(np.load(kept), poses)
     assert run_view_trajectory(out) == label
@@ -178,15 +187,15 @@ def test_a_users_poses_as_view_trajectory_live_in_the_run_directory(states_file,
     assert line["views_along"] == label
     assert observation_arguments(out)[-4:-2] == ["--view-trajectory", str(kept.resolve())]
     given.unlink()  # the run directory's copy is what it decides and verifies along
-    main([*common, "--view-trajectory", str(kept), "--resume"])
+    main(["run", *common, "--view-trajectory", str(kept), "--resume"])
     assert {x["views_along"] for x in read_jsonl(out / "decisions.jsonl")} == {label}
     capsys.readouterr()
-    main(["--states", str(states_file), "--out", str(out), "--verify", "gt-depth"])
+    main(["verify", "gt-depth", "--states", str(states_file), "--out", str(out)])
     assert "2 of 2 decisions made again as logged" in capsys.readouterr().out
     other = tmp_path / "other.npy"
     np.save(other, poses[::-1].copy())
     with pytest.raises(SystemExit, match="other settings"):
-        main([*common, "--view-trajectory", str(other), "--resume"])
+        main(["run", *common, "--view-trajectory", str(other), "--resume"])
 
 
 def test_states_whose_views_cannot_be_captured_get_no_decision(states_file, tmp_path, capsys):
@@ -198,7 +207,7 @@ def test_states_whose_views_cannot_be_captured_get_no_decision(states_file, tmp_
     np.save(tmp_path / "onto_the_table.npy", poses)
     out = tmp_path / "run"
     with pytest.raises(SystemExit, match="holds no decision on these states yet"):
-        main(["--states", str(states_file), "--out", str(out), "--results", str(tmp_path),
+        main(["run", "--states", str(states_file), "--out", str(out), "--results", str(tmp_path),
               "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "2",
               "--view-trajectory", str(tmp_path / "onto_the_table.npy")])  # fmt: skip
     assert read_jsonl(out / "decisions.jsonl") == []
@@ -237,7 +246,7 @@ def test_decision_log_prices_what_is_left_per_variant(tmp_path, capsys):
 
 def test_worker_processes_make_the_serial_decisions(states_file, tmp_path):
     def decisions(out: Path, *extra: str) -> list[str]:
-        main(["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
+        main(["run", "--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
              + ["--methods", "gt-depth", *OBSERVATION, *extra])  # fmt: skip
         varying = ("timing", "wall_s", "machine", "threads")
         lines = read_jsonl(out / "decisions.jsonl")
@@ -273,7 +282,7 @@ def _lines(
 
 
 def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained():
-    from benchmarks.decision_benchmark import fit_references, paired
+    from benchmarks.decision.tables import fit_references, paired
 
     specs = {
         "rgbgrasp": _spec(),
@@ -299,7 +308,7 @@ def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained():
 
 
 def test_the_paired_table_shows_one_line_per_variant_and_reference():
-    from benchmarks.decision_benchmark import paired, paired_by_cell
+    from benchmarks.decision.tables import paired, paired_by_cell
 
     outcomes = {"gt-depth": "ssssssss", "rgbgrasp": "ffffffff", "other": "ssssssfs"}
     rows = paired(_lines(outcomes, dict.fromkeys(outcomes, 0.0)), [("pile", "mixed")], "other")
@@ -318,7 +327,7 @@ def test_the_paired_table_shows_one_line_per_variant_and_reference():
 
 
 def test_draws_of_one_configuration_are_pooled_over_their_fits():
-    from benchmarks.decision_draws import draw_groups, pooled_rows
+    from benchmarks.decision.draws import draw_groups, pooled_rows
 
     specs = {
         "gt-depth": {"options": {"method": "gt-depth"}},
@@ -380,7 +389,7 @@ def test_draws_of_one_configuration_are_pooled_over_their_fits():
 
 
 def test_draws_are_told_by_the_built_records_where_the_run_has_them():
-    from benchmarks.decision_draws import draw_groups, pooled_rows, same_configuration
+    from benchmarks.decision.draws import draw_groups, pooled_rows, same_configuration
 
     def gt_record(seed: int, retry: int | None = 1024) -> dict:
         detector = {"class": "rgbgrasp_agent.grasping.antipodal.config.AntipodalDetectorConfig"}
@@ -427,7 +436,7 @@ def test_draws_are_told_by_the_built_records_where_the_run_has_them():
 
 
 def test_same_fits_by_cache_by_machine_or_by_depth():
-    from benchmarks.decision_draws import same_fits
+    from benchmarks.decision.draws import same_fits
 
     def lines(rmse: float, machine: str = "A", reused: bool = False) -> list[dict]:
         timing = {"reconstruction_reused": 1.0} if reused else {}
@@ -447,10 +456,10 @@ def test_same_fits_by_cache_by_machine_or_by_depth():
 def test_verify_makes_logged_decisions_again_and_names_a_difference(states_file, tmp_path, capsys):
     out = tmp_path / "run"
     common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
-    main([*common, "--methods", "gt-depth", *OBSERVATION])
+    main(["run", *common, "--methods", "gt-depth", *OBSERVATION])
     before = (out / "decisions.jsonl").read_text()
     capsys.readouterr()
-    main([*common, "--verify", "gt-depth", "--verify-count", "5"])
+    main(["verify", "gt-depth", *common[:4], "--count", "5"])
     printed = capsys.readouterr().out
     assert "2 of 2 decisions made again as logged" in printed  # the pool holds two states
     assert (out / "decisions.jsonl").read_text() == before  # nothing written
@@ -458,7 +467,7 @@ def test_verify_makes_logged_decisions_again_and_names_a_difference(states_file,
     lines[0]["width"] += 0.001  # as if the code had changed the grasp
     (out / "decisions.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
     with pytest.raises(SystemExit) as stop:
-        main([*common, "--verify", "gt-depth"])
+        main(["verify", "gt-depth", *common[:4]])
     assert stop.value.code == 1
     printed = capsys.readouterr().out
     assert f"gt-depth {lines[0]['state']}: width" in printed
@@ -469,22 +478,22 @@ def test_verify_makes_logged_decisions_again_and_names_a_difference(states_file,
     records["gt-depth"]["sha256"] = "0" * 64
     (out / "policies.json").write_text(json.dumps(records))
     with pytest.raises(SystemExit):
-        main([*common, "--verify", "gt-depth"])
+        main(["verify", "gt-depth", *common[:4]])
     printed = capsys.readouterr().out
     assert "gt-depth is built otherwise than when it was logged (select:" in printed
     with pytest.raises(SystemExit, match="no variant"):
-        main([*common, "--verify", "rgbgrasp"])
+        main(["verify", "rgbgrasp", *common[:4]])
 
 
 def test_a_resume_with_a_variant_built_otherwise_is_refused(states_file, tmp_path):
     out = tmp_path / "run"
     common = ["--states", str(states_file), "--out", str(out), "--results", str(tmp_path)]
-    main([*common, "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])
+    main(["run", *common, "--methods", "gt-depth", *OBSERVATION, "--max-decisions", "1"])
     records = json.loads((out / "policies.json").read_text())
     assert records["gt-depth"]["record"]["hand"]["max_width"] == 0.08
     records["gt-depth"]["record"]["select"] = "another:rule"  # as a changed default would
     records["gt-depth"]["sha256"] = "0" * 64
     (out / "policies.json").write_text(json.dumps(records))
     with pytest.raises(SystemExit, match="built otherwise .*select"):
-        main([*common, "--methods", "gt-depth", *OBSERVATION, "--resume"])
+        main(["run", *common, "--methods", "gt-depth", *OBSERVATION, "--resume"])
     assert len(read_jsonl(out / "decisions.jsonl")) == 1

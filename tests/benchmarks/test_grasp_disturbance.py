@@ -7,14 +7,8 @@ import json
 
 import pytest
 
-from benchmarks.studies.grasp_disturbance import (
-    RECORDS_FILE,
-    REPLAYS_FILE,
-    disturbance,
-    hardness,
-    main,
-    read_records,
-)
+from benchmarks.decision.replays import RECORDS_FILE, read_records
+from benchmarks.studies.grasp_disturbance import REPLAYS_FILE, disturbance, hardness, main
 from rgbgrasp_env.protocol.statistics import proportion_ci95, round_interval
 
 

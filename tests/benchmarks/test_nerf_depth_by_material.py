@@ -76,11 +76,11 @@ def test_a_tiny_nerf_variant_is_measured_and_resumes(tmp_path, capsys):
     assert run_benchmark(tiny_config(("gt-depth",), rounds=1), logged) == 0
     states, run, out = tmp_path / "states.jsonl", tmp_path / "run", tmp_path / "out"
     decide(
-        ["--build-states", "--from-runs", str(logged), "--sources", "gt-depth", "--scenes"]
+        ["build-states", "--from-runs", str(logged), "--sources", "gt-depth", "--scenes"]
         + ["pile", "--materials", "mixed", "--first", "1", "--later", "0", "--states", str(states)]
     )
     decide(
-        ["--states", str(states), "--out", str(run), "--results", str(tmp_path)]
+        ["run", "--states", str(states), "--out", str(run), "--results", str(tmp_path)]
         + ["--methods", "rgbgrasp", "--reconstructor-option", "steps=3", "--threads", "1"]
         + ["--num-views", "3", "--image-size", "48", "64", "--robot", "flying"]
     )

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import nerf_reconstruction
+from benchmarks.reconstruction import nerf_reconstruction
 
 TINY = [
     "--source", "synthetic", "--budget", "30", "--max-steps", "2", "--height", "24",

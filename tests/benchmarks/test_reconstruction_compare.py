@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from benchmarks import nerf_reconstruction, reconstruction_compare
+from benchmarks.reconstruction import nerf_reconstruction, reconstruction_compare
 
 TINY = [
     "--source", "synthetic", "--budget", "30", "--max-steps", "3", "--height", "24",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from benchmarks.reconstruction_speed import summary_rows
+from benchmarks.speed.reconstruction_speed import summary_rows
 
 
 def _scene(code, threads, seed, train_s, rmse):

@@ -27,5 +27,8 @@ def test_same_figures_keep_their_date_and_new_ones_take_today(tmp_path: Path):
     assert json.loads(path.read_text())["date"] == "2020-01-02"
     table = (tmp_path / "t.md").read_text()
     assert "Date: 2020-01-02" in table and "a note added later" in table
+    write_results("t", rows, "T", out_dir=tmp_path, command="python -m renamed.module")
+    assert json.loads(path.read_text())["date"] == "2020-01-02"  # the same figures, spelt anew
+    assert "Command: `python -m renamed.module`" in (tmp_path / "t.md").read_text()
     write_results("t", [{"method": "a", "rate": 0.6}], "T", out_dir=tmp_path)
     assert json.loads(path.read_text())["date"] != "2020-01-02"

@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from benchmarks.studies.grasp_disturbance import RECORDS_FILE, read_records
+from benchmarks.decision.replays import RECORDS_FILE, read_records
 from benchmarks.studies.wall_pinches import (
     CLEARANCE_M,
     DECISIONS_FILE,

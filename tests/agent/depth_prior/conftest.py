@@ -9,7 +9,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from benchmarks.depth_prior_data import DatasetConfig, generate  # noqa: E402
+from benchmarks.depth_prior.depth_prior_data import DatasetConfig, generate  # noqa: E402
 from rgbgrasp_task.workspace import Workspace  # noqa: E402
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from benchmarks.depth_prior_data import (
+from benchmarks.depth_prior.depth_prior_data import (
     DatasetConfig,
     generate,
     look_at_with_roll,

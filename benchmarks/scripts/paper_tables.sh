@@ -3,11 +3,11 @@
 # Tables I-IV in shape). Each run directory lives under benchmarks/results/runs/ and is
 # committed as it grows: a run longer than one sitting is continued with the same command,
 # which resumes from the directory without losing or repeating a round.
-#   bash benchmarks/paper_tables.sh            # continue every run, then rebuild the tables
+#   bash benchmarks/scripts/paper_tables.sh            # continue every run, then rebuild the tables
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
-. benchmarks/run_or_resume.sh
+. benchmarks/scripts/run_or_resume.sh
 
 # Table III-IV shape: every method on the approach trajectory, pile and packed, diffuse and mixed.
 run approach_rgbd --methods rgbd-single rgbd-fused gt-depth \

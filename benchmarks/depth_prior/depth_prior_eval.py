@@ -1,6 +1,6 @@
 """Evaluate a depth prior on environment renders of the test object split, per material.
 
-    python -m benchmarks.depth_prior_eval --data runs/depth_prior/data/env_test
+    python -m benchmarks.depth_prior.depth_prior_eval --data runs/depth_prior/data/env_test
 
 For each material setting of the scenes (diffuse, specular, transparent, mixed) and each region
 (object pixels, all pixels): ordinal accuracy over random pixel pairs whose true depth differs
@@ -10,7 +10,7 @@ time per 320x240 image (median of single-image calls). Pairs on object pixels ta
 on objects. Writes `benchmarks/results/depth_prior.{json,md}` in the shared results shape. The
 test shards come from
 
-    python -m benchmarks.depth_prior_data --source env --object-set test --robot panda \
+    python -m benchmarks.depth_prior.depth_prior_data --source env --object-set test --robot panda \
         --out runs/depth_prior/data/env_test --num-shards 64 --scenes-per-shard 2 \
         --trajectory-views-per-scene 6 --random-views-per-scene 6 --seed 1000
 

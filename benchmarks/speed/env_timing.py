@@ -1,6 +1,6 @@
 """Time the environment on this machine: scene reset, per-view capture, grasp execution.
 
-    python -m benchmarks.env_timing [--rounds 3]
+    python -m benchmarks.speed.env_timing [--rounds 3]
 
 For each scene type, a full Panda arm, 12 approach views of 240 x 320 pixels, the privileged
 top-down oracle as the policy (so grasps really execute), through the protocol's round loop.

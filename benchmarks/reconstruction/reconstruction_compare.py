@@ -1,4 +1,5 @@
-"""Paired comparison of `benchmarks.nerf_reconstruction` runs: variants against a baseline.
+"""Paired comparison of `benchmarks.reconstruction.nerf_reconstruction` runs: variants against a
+baseline.
 
 Each argument is a run's scenes file (``<out>_scenes.jsonl``), the first one the baseline. A
 variant's lines are paired with the baseline's on the same (preset, scene kind, materials,
@@ -11,10 +12,11 @@ seconds and depths would not compare; their presets' configs may differ, which i
 A setting that is itself under study (the rank loss's prior, say) is named with ``--vary`` and
 may then differ; the notes give each run's value.
 
-    python -m benchmarks.reconstruction_compare runs/rec_a_scenes.jsonl runs/rec_b_scenes.jsonl \\
-        --labels default off-table --out-dir runs/compare --name off_table
-    python -m benchmarks.reconstruction_compare runs/a_scenes.jsonl runs/stand_in_scenes.jsonl \
-        --labels learned stand-in --vary prior --out-dir runs/compare --name prior
+    python -m benchmarks.reconstruction.reconstruction_compare runs/rec_a_scenes.jsonl \\
+        runs/rec_b_scenes.jsonl --labels default off-table --out-dir runs/compare --name off_table
+    python -m benchmarks.reconstruction.reconstruction_compare runs/a_scenes.jsonl \\
+        runs/stand_in_scenes.jsonl --labels learned stand-in --vary prior --out-dir runs/compare \\
+        --name prior
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.nerf_reconstruction import scene_key
+from benchmarks.reconstruction.nerf_reconstruction import scene_key
 from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol.records import read_jsonl
 from rgbgrasp_env.protocol.statistics import paired_mean_difference

@@ -1,6 +1,6 @@
 """Speed of the NeRF parts on this machine: hash-grid kernel vs PyTorch, MLP precision, step time.
 
-    python -m benchmarks.nerf_speed --threads 2
+    python -m benchmarks.speed.nerf_speed --threads 2
 
 Writes ``benchmarks/results/nerf_speed.{json,md}``, one row per comparison: a variant against
 its baseline measured in the same run (``ratio`` = variant / baseline; rates in million points

@@ -52,6 +52,15 @@ DRAW_RECORD_PATHS = (
 """Where a built policy's record holds what `DRAW_OPTIONS` set (a fit cache is no part of it)."""
 
 
+NO_FLOOR_AGENT_DRAWS = (
+    "rgbgrasp",
+    "rgbgrasp-rerun",
+    "rgbgrasp-seed-1",
+    "rgbgrasp-seed-2",
+    "rgbgrasp-fused-mlp",
+)
+"""The decision benchmark's draws of the default agent before the thin-wall floor became its
+default (`benchmarks/results/decision_benchmark_fits.md`)."""
 NOT_FIT_OPTIONS = ("detector", "detector_options", "select")
 """Policy options (`method_policy`'s) that act after the reconstruction."""
 
@@ -322,7 +331,7 @@ def pooled_rows(
 NOTES = (
     "Variants that are draws of one configuration (built alike, `policies.json`, but for the "
     "reconstructor's trainer seed and MLP backend, or a capped cloud's seed; variants on the "
-    "same fits count once), pooled (`benchmarks/decision_draws.py`): `fits` draws, "
+    "same fits count once), pooled (`benchmarks/decision/draws.py`): `fits` draws, "
     "`success_rate` = successes over all their decisions on the `states` every draw decided, "
     "its 95 % interval with the states as the units; `success_rate_per_fit` per draw, in the "
     "order of `draws`. `difference` = success_rate - the reference's on the `paired_states` "

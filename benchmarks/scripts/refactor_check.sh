@@ -3,9 +3,9 @@
 # reference commit and with the working tree, on this machine and install, and compare their
 # records bit for bit (times and machine left out) with benchmarks.compare_runs. Every method,
 # pile and packed, mixed materials, small images and few NeRF steps so that it takes minutes.
-#   bash benchmarks/refactor_check.sh <reference commit> [<out dir>]
+#   bash benchmarks/scripts/refactor_check.sh <reference commit> [<out dir>]
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 REF="${1:?give the reference commit}"
 OUT="${2:-runs/refactor_check}"
 ARGS=(--methods rgbd-single rgbd-fused gt-depth rgbgrasp instant-ngp --scenes pile packed

@@ -5,8 +5,8 @@ workspace, sampled with 1.5 mm noise (as a fused depth or NeRF cloud would be). 
 detected `--repeats` times after one warm-up call; the table reports the median wall-clock and
 process CPU time per call, so a shared machine's load shows as the gap between the two.
 
-    python benchmarks/grasp_detector_speed.py   # writes results/grasp_detector_speed.{json,md}
-    python benchmarks/grasp_detector_speed.py --repeats 3 --points 50000
+    python -m benchmarks.speed.grasp_detector_speed   # writes results/grasp_detector_speed.*
+    python -m benchmarks.speed.grasp_detector_speed --repeats 3 --points 50000
 """
 
 from __future__ import annotations
@@ -22,11 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.results_file import RESULTS_DIR
 from rgbgrasp_agent.grasping import make_detector
 from rgbgrasp_agent.grasping.synthetic import Primitive, sample_scene
 from rgbgrasp_task.workspace import Workspace
-
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def clutter_scene(num_objects: int, rng: np.random.Generator, workspace: Workspace) -> list:
@@ -73,7 +72,7 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=8, help="primitives in the pile")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=RESULTS_DIR)
     args = parser.parse_args()
 
     workspace = Workspace()

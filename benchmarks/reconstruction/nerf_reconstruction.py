@@ -22,12 +22,13 @@ Each finished (preset, scene) is appended to ``<out>_scenes.jsonl`` at once, wit
 setting (sizes, threads, prior, machine, the preset's config digest); ``--resume`` continues an
 interrupted run from that file, skipping the scenes it holds, and refuses one made otherwise.
 
-    python -m benchmarks.nerf_reconstruction --source env --scenes 2 --budget 30 --out runs/rec.json
-    python -m benchmarks.nerf_reconstruction --source synthetic --scenes 2 --budget 30 \
-        --out runs/rec_synthetic.json
-    python -m benchmarks.nerf_reconstruction --budget 1000 --max-steps 300 --arm-speed 0.1 \
-        --out runs/rec_online.json
-    python -m benchmarks.nerf_reconstruction --source env --scenes 4 --budget 30 \
+    python -m benchmarks.reconstruction.nerf_reconstruction --source env --scenes 2 --budget 30 \
+        --out runs/rec.json
+    python -m benchmarks.reconstruction.nerf_reconstruction --source synthetic --scenes 2 \
+        --budget 30 --out runs/rec_synthetic.json
+    python -m benchmarks.reconstruction.nerf_reconstruction --budget 1000 --max-steps 300 \
+        --arm-speed 0.1 --out runs/rec_online.json
+    python -m benchmarks.reconstruction.nerf_reconstruction --source env --scenes 4 --budget 30 \
         --out runs/rec.json --resume  # two more scenes per row beside the first command's
 """
 

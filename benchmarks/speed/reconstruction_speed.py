@@ -3,14 +3,14 @@ for this checkout and, optionally, a reference commit measured in the same run.
 
 Issue 24's speed targets: at most 15 s per decision with one thread, at most 10 s for one agent
 given both cores, with a depth RMSE no worse. Each configuration runs
-`benchmarks.nerf_reconstruction` (the `rgbgrasp` preset, the default 300 steps, the same
-seeded env scenes: pile and packed, diffuse and mixed, the approach trajectory) in a process of
+`benchmarks.reconstruction.nerf_reconstruction` (the `rgbgrasp` preset, the default 300 steps, the
+same seeded env scenes: pile and packed, diffuse and mixed, the approach trajectory) in a process of
 its own; `--reference REV` also runs the code of commit REV (from a git worktree, on this
 install) so the speed-up is a ratio within one run. The codes and thread counts take turns
 cell by cell, so that a slow spell of a shared machine falls on all of them alike. Run it on
 an otherwise idle machine.
 
-    python -m benchmarks.reconstruction_speed --reference 54f8415 --scenes 1
+    python -m benchmarks.speed.reconstruction_speed --reference 54f8415 --scenes 1
 
 Rows (`benchmarks/results/reconstruction_speed.{json,md}`): per code x threads, the
 mean `train_s` (the trainer's construction, the views with their prior maps and the steps: what
@@ -35,7 +35,7 @@ from benchmarks.results_file import RESULTS_DIR, write_results
 from rgbgrasp_env.protocol.records import read_jsonl
 from rgbgrasp_env.protocol.statistics import paired_mean_difference, round4
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 SCENES_FILE = "reconstruction_speed_scenes.jsonl"
@@ -61,7 +61,7 @@ def run_cell(
     command = [
         sys.executable,
         "-m",
-        "benchmarks.nerf_reconstruction",
+        "benchmarks.reconstruction.nerf_reconstruction",
         "--source",
         "env",
         "--scenes",

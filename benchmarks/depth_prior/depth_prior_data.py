@@ -12,7 +12,7 @@ Shard k is rendered from seeds derived from (seed, k) alone, so a stopped genera
 rerunning the command, and the same command gives the same data. It lives here, not in the agent,
 because it drives the environment (only benchmarks and tests import both packages).
 
-    python -m benchmarks.depth_prior_data --source env --object-set train \
+    python -m benchmarks.depth_prior.depth_prior_data --source env --object-set train \
         --out runs/depth_prior/data/train --num-shards 40
 """
 
@@ -37,7 +37,7 @@ from rgbgrasp_task.workspace import Workspace
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    """What `python -m benchmarks.depth_prior_data` renders."""
+    """What `python -m benchmarks.depth_prior.depth_prior_data` renders."""
 
     out: str = "runs/depth_prior/data/train"
     """Directory the npz shards are written to (created; existing shards are kept)."""
@@ -221,7 +221,9 @@ def generate(cfg: DatasetConfig, log: bool = True, command: str | None = None) -
 def main(argv: Sequence[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     cfg = tyro.cli(DatasetConfig, args=argv, description=__doc__)
-    command = " ".join(["python -m benchmarks.depth_prior_data", *map(shlex.quote, argv)])
+    command = " ".join(
+        ["python -m benchmarks.depth_prior.depth_prior_data", *map(shlex.quote, argv)]
+    )
     paths = generate(cfg, command=command)
     print(f"[dataset] {len(paths)} shards in {cfg.out}")
 

@@ -4,11 +4,11 @@
 # ground-truth and fused sensor-depth methods, against the built-in antipodal detector on the
 # same seeded scenes, pile and packed, mixed materials, approach trajectory. No third-party
 # weights ship with this project: point VGN_CHECKPOINT at your copy.
-#   VGN_CHECKPOINT=/path/to/vgn_conv.pth bash benchmarks/vgn_detector.sh
+#   VGN_CHECKPOINT=/path/to/vgn_conv.pth bash benchmarks/scripts/vgn_detector.sh
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 : "${VGN_CHECKPOINT:?set VGN_CHECKPOINT to the path of vgn_conv.pth}"
-. benchmarks/run_or_resume.sh
+. benchmarks/scripts/run_or_resume.sh
 CELLS=(--methods gt-depth rgbd-fused --scenes pile packed --materials mixed --rounds 10)
 
 run detector_antipodal "${CELLS[@]}"

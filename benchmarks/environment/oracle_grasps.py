@@ -1,6 +1,7 @@
 """Validate grasp physics: ground-truth top-down grasps on isolated test-split objects.
 
-    python -m benchmarks.oracle_grasps [--seeds 30] [--robot panda] [--fingers franka ...]
+    python -m benchmarks.environment.oracle_grasps [--seeds 30] [--robot panda] \
+        [--fingers franka ...]
 
 Each seed places one object of the procedural test split (packed placement: upright, then
 settled) and executes the oracle's grasp (`rgbgrasp_env.oracle_grasps.top_down_grasp`: from the
