@@ -11,6 +11,11 @@ same seeded scenes for every policy, logged to a run directory that survives cra
     python -m benchmarks.clutter_removal_report runs/clutter_removal/<run>     # tables only
     RAY_ADDRESS=<head>:6379 python -m benchmarks.clutter_removal --backend ray --workers 0 ...
 
+Installed, the same command is `rgbgrasp-benchmark ...`, from any directory; a run without
+`--out` goes to `./runs/clutter_removal/<policies>_<robot>_<time>`. `--help` gives one line per
+option; the config fields' docstrings (`rgbgrasp_env.protocol.config.ProtocolConfig`) are the
+manual of the cell options.
+
 This is a thin command line over the evaluation protocol, `rgbgrasp_env.protocol` (its package
 docstring is the manual: the run directory, its records, resume, the executors). It builds the
 config from the policy options that `benchmarks.policy_args` defines for every benchmark (its

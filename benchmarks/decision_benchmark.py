@@ -202,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=CompactHelpFormatter,
         usage=f"{PROG} verify VARIANT [VARIANT ...] [options]",
         help="decide logged decisions again and compare; writes nothing",
-        description="Decide again some of the decisions --out holds of each VARIANT and "
+        description="Decide again some of the decisions --out holds of each VARIANT and\n"
         "compare them with the logged ones; exits 1 when one differs.",
     )
     ver.add_argument("variants", nargs="+", metavar="VARIANT")
