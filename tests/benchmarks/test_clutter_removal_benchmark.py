@@ -227,7 +227,8 @@ def test_command_line_builds_the_config_and_guards_resume(capsys, tmp_path: Path
     assert "takes the run's own config" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         parse_args(["--help"])
-    assert "Clutter-removal rounds per cell." in capsys.readouterr().out
+    shown = capsys.readouterr().out
+    assert "--rounds N" in shown and "rounds per cell (20)" in shown  # ProtocolConfig's default
 
 
 def test_ray_backend_gives_the_serial_records(reference_run: Path, tmp_path: Path):
