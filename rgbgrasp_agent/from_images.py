@@ -3,7 +3,7 @@ nerfstudio's format, outside the simulator.
 
     python -m rgbgrasp_agent.from_images FOLDER --workspace X Y Z SIZE [--method rgbgrasp] \\
         [--detector NAME|MODULE:ATTR] [--detector-option K=V] [--reconstructor-option K=V] \\
-        [--hand panda|simulated] [--depth-unit-scale M] --out OUT
+        [--hand panda|simulated|HAND.json|MODULE:ATTR] [--depth-unit-scale M] --out OUT
 
     from rgbgrasp_agent.from_images import grasps_from_arrays, grasps_from_folder
     grasps, plan = grasps_from_folder("capture/", ((0.30, -0.15, 0.0), 0.30), method="rgbgrasp")
@@ -32,9 +32,14 @@ Conventions, and what the poses must be:
   in metres, score (higher is better). `grasps` are ranked: feasible ones (within reach of the
   workspace, opening within the hand's, not from below the table) first, each group by score;
   with the default selection rule the first is `plan.grasp`, the one the agent would execute.
-- The hand is the real Franka hand (`PANDA_HAND`) unless `--hand simulated` (this project's
-  MuJoCo hand) or the capture's `rgbgrasp.hand` says otherwise (`rgbgrasp_env.export` writes
-  "simulated" and the workspace there, which become the defaults).
+- The hand is the real Franka hand (`PANDA_HAND`) unless `--hand` or the capture's
+  `rgbgrasp.hand` says otherwise (`rgbgrasp_env.export` writes the environment's hand and the
+  workspace there, which become the defaults). `--hand` takes what
+  `rgbgrasp_task.hand.load_hand` reads: "panda", "simulated" (this project's former MuJoCo
+  fingers), a JSON (or TOML) file giving every `HandGeometry` field in metres (your own
+  gripper: `examples/hands/robotiq_2f85.json`, a Robotiq 2F-85), or a "module:attr" naming a
+  `HandGeometry`. The detector plans with it, feasibility checks its opening, and the picture
+  draws it.
 
 Methods: every method that uses only RGB and poses (`rgbgrasp`, `rgbgrasp-no-rank`,
 `instant-ngp`, or a user's reconstructor); `rgbd-single` / `rgbd-fused` when the capture has
@@ -52,6 +57,7 @@ one green).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -79,7 +85,7 @@ from rgbgrasp_agent.capture.outputs import (
 )
 from rgbgrasp_agent.policy import METHODS, Plan, feasible, make_agent
 from rgbgrasp_task.grasp import Grasp
-from rgbgrasp_task.hand import PANDA_HAND, HandGeometry
+from rgbgrasp_task.hand import PANDA_HAND, HandGeometry, load_hand
 from rgbgrasp_task.hand import hand_name as named_hand
 from rgbgrasp_task.options import parse_options
 from rgbgrasp_task.workspace import Workspace, WorkspaceLike
@@ -108,16 +114,13 @@ class _RecordingDetector:
 
 
 def resolve_hand(hand: str | HandGeometry | None, capture: Capture | None = None) -> HandGeometry:
-    """The hand given (a `HandGeometry` or a name in `HANDS`), else the capture's, else the
-    real Franka hand."""
-    if isinstance(hand, HandGeometry):
-        return hand
-    name = hand if hand is not None else (capture.hand if capture is not None else None)
-    if name is None:
-        return PANDA_HAND
-    if name not in HANDS:
-        raise ValueError(f"hand must be one of {sorted(HANDS)} or a HandGeometry, got {name!r}")
-    return HANDS[name]
+    """The hand given (anything `rgbgrasp_task.hand.load_hand` reads: a `HandGeometry`, a
+    name in `HANDS`, a .json / .toml file of its fields, a "module:attr"), else the capture's
+    `rgbgrasp.hand`, else the real Franka hand."""
+    if hand is not None:
+        return load_hand(hand)
+    name = capture.hand if capture is not None else None
+    return PANDA_HAND if name is None else HANDS[name]
 
 
 def hand_name(hand: HandGeometry) -> str:
@@ -178,7 +181,8 @@ def grasps_from_arrays(
             `(lower, upper)` pair, or anything with `.lower` / `.upper`).
         method: a method of `rgbgrasp_agent.policy.METHODS` (None with `reconstructor`).
         depth: (V, H, W) z-depth in metres, 0 = invalid, for rgbd-single / rgbd-fused.
-        hand: the executing hand: a `HandGeometry`, "panda" (default) or "simulated".
+        hand: the executing hand: a `HandGeometry`, "panda" (default), "simulated", a .json /
+            .toml file of its fields or a "module:attr" (`rgbgrasp_task.hand.load_hand`).
         detector, detector_options, reconstructor, reconstructor_options, select, prior: as
             `make_agent` takes them (names, "module:attr" entry points or objects).
         check: check the poses against the workspace (`check_poses`).
@@ -320,6 +324,7 @@ def write_outputs(
         "method": method,
         "frame": FRAME_NOTE,
         "hand": hand_name(hand),
+        "hand_geometry_m": dataclasses.asdict(hand),
         "workspace": {"lower": list(ws.lower), "size": ws.size},
         "selected_rank": None if selected is None else selected + 1,
         "no_grasp_reason": plan.no_grasp_reason,
@@ -363,8 +368,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--reconstructor-option", action="append", default=[], metavar="K=V")
     parser.add_argument(
         "--hand",
-        choices=sorted(HANDS),
-        help="the executing hand (default: the capture's rgbgrasp.hand, else panda, the real one)",
+        metavar="NAME|FILE|MODULE:ATTR",
+        help=f"the executing hand: {' or '.join(sorted(HANDS))}, a .json / .toml file of every "
+        "HandGeometry field (metres; examples/hands/robotiq_2f85.json) or a module:attr "
+        "(default: the capture's rgbgrasp.hand, else panda, the real Franka hand)",
     )
     parser.add_argument(
         "--depth-unit-scale",

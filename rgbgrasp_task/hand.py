@@ -13,11 +13,26 @@ builds this hand by default (`fingers="franka"`: the finger meshes at their real
 boxes fitted to them); `SIMULATED_PANDA_HAND` is the hand it builds with gymnasium-robotics'
 fingers as shipped (`fingers="gymnasium-robotics"`), which runs logged before that option used.
 `rgbgrasp_env.robot.FINGER_HANDS` maps each finger model to its record.
+
+Another hand is a `HandGeometry` of its own numbers; `load_hand` reads one from a name in
+`HANDS`, a JSON or TOML file of the record's fields, or a "module:attr" entry point, which is
+what the capture-folder command's `--hand` takes (`examples/hands/robotiq_2f85.json` is a
+Robotiq 2F-85's; `examples/hands/README.md` gives the source of each number).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from dataclasses import dataclass
+from pathlib import Path
+
+from rgbgrasp_task.registry import resolve_entry_point
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: JSON hand files only
+    tomllib = None
 
 
 @dataclass(frozen=True)
@@ -87,3 +102,72 @@ hand (the environment's default), and the environment's former 1.75x fingers."""
 def hand_name(hand: HandGeometry) -> str | None:
     """The `HANDS` name of `hand`; None for a hand without one."""
     return next((name for name, h in HANDS.items() if h == hand), None)
+
+
+HAND_FILE_SUFFIXES = (".json", ".toml")
+"""Suffixes of the files `load_hand` reads."""
+
+
+def hand_from_fields(fields: object, source: str = "hand") -> HandGeometry:
+    """A `HandGeometry` of a mapping that gives every one of its fields (metres), no other key:
+    a hand file's contents. ValueError naming `source` and the missing, unknown or non-numeric
+    keys (a field left out would otherwise take the Panda's value unnoticed)."""
+    if not isinstance(fields, dict):
+        raise ValueError(f"{source}: a hand must be a table of HandGeometry fields")
+    names = [f.name for f in dataclasses.fields(HandGeometry)]
+    missing = [n for n in names if n not in fields]
+    unknown = sorted(set(fields) - set(names))
+    if missing or unknown:
+        raise ValueError(
+            f"{source}: a hand file gives every HandGeometry field in metres ({', '.join(names)})"
+            + (f"; missing: {', '.join(missing)}" if missing else "")
+            + (f"; unknown: {', '.join(unknown)}" if unknown else "")
+        )
+    values = {}
+    for name in names:
+        value = fields[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{source}: {name} must be a number (metres), got {value!r}")
+        values[name] = float(value)
+    try:
+        return HandGeometry(**values)
+    except ValueError as error:
+        raise ValueError(f"{source}: {error}") from None
+
+
+def load_hand(spec: str | HandGeometry) -> HandGeometry:
+    """The hand `spec` names: a `HandGeometry` as it is; a name in `HANDS` ("panda",
+    "simulated"); a path of a .json or .toml file holding every `HandGeometry` field at its top
+    level (`hand_from_fields`); or a "module:attr" entry point naming a `HandGeometry` or a
+    callable that returns one. ValueError saying which of these `spec` failed to be."""
+    if isinstance(spec, HandGeometry):
+        return spec
+    if not isinstance(spec, str) or not spec:
+        raise ValueError(f"a hand is a name, a file or a module:attr, got {spec!r}")
+    if spec in HANDS:
+        return HANDS[spec]
+    path = Path(spec)
+    if path.suffix.lower() in HAND_FILE_SUFFIXES:
+        if not path.is_file():
+            raise ValueError(f"hand file {spec} does not exist")
+        try:
+            if path.suffix.lower() == ".toml":
+                if tomllib is None:
+                    raise ValueError("TOML needs Python 3.11 (tomllib): give the hand as JSON")
+                fields = tomllib.loads(path.read_text())
+            else:
+                fields = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError) as error:  # JSON's and TOML's decode errors
+            raise ValueError(f"hand file {spec}: {error}") from None
+        return hand_from_fields(fields, f"hand file {spec}")
+    if ":" in spec:
+        found = resolve_entry_point(spec)
+        if callable(found) and not isinstance(found, HandGeometry):
+            found = found()
+        if not isinstance(found, HandGeometry):
+            raise ValueError(f"hand {spec} is a {type(found).__name__}, not a HandGeometry")
+        return found
+    raise ValueError(
+        f"hand {spec!r} is none of: a name in {sorted(HANDS)}, a .json or .toml file of the "
+        "HandGeometry fields, a module:attr"
+    )

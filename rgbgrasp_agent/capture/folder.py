@@ -16,9 +16,13 @@ contract):
   `cx_cv = cx - 0.5` and `cy_cv = cy - 0.5` (`rgbgrasp_task.frames.intrinsic_cv_from_nerfstudio`).
   Frames whose K differs from the first frame's are resampled to it (a homography: same centre,
   same pose).
-- `camera_model`: absent, "PINHOLE", "SIMPLE_PINHOLE" or "OPENCV" (distortion `k1`, `k2`, `p1`,
-  `p2`, `k3`; the images, and the depth with nearest neighbours, are undistorted with OpenCV to
-  the same K). Fisheye and other models are refused (`UnsupportedCameraError`).
+- `camera_model`: "PINHOLE", "SIMPLE_PINHOLE" or "OPENCV" (distortion `k1`, `k2`, `p1`, `p2`,
+  `k3`; the images, and the depth with nearest neighbours, are undistorted with OpenCV to the
+  same K), or absent: then, as nerfstudio's dataparser reads it, a perspective camera with
+  whatever of `k1`, `k2`, `k3`, `p1`, `p2` the file gives, that is OPENCV (instant-ngp's COLMAP
+  converter writes its `transforms.json` so: distortion and no `camera_model`). A PINHOLE
+  model stated together with distortion contradicts itself and is refused, as are fisheye
+  and other models (`UnsupportedCameraError`).
 - `depth_file_path` per frame (on every frame or on none): a 16-bit (or 8-bit) PNG whose values
   times `depth_unit_scale_factor` (per frame or top level, metres per unit; default 0.001, mm,
   nerfstudio's default) are z-depth in metres, or a `.npy` of float depth (scale default 1.0,
@@ -195,10 +199,10 @@ def read_capture(folder: str | Path, depth_unit_scale: float | None = None) -> C
         )
     k_ref = intrinsics[0][0]
     resampled = []
-    for i, (k, dist, _) in enumerate(intrinsics):
+    for i, (k, dist, model) in enumerate(intrinsics):
         if np.any(dist != 0.0):
             images[i], depths[i] = _undistort(images[i], depths[i], k, dist)
-            notes.append(f"frame {i}: undistorted (OPENCV {dist.tolist()})")
+            notes.append(f"frame {i}: undistorted ({model} {dist.tolist()})")
         if not np.allclose(k, k_ref, rtol=1e-9, atol=1e-9):
             images[i], depths[i] = _resample(images[i], depths[i], k, k_ref)
             resampled.append(i)
@@ -417,7 +421,9 @@ def _frame_camera(
             i,
             path,
         )
-    model = str(frame.get("camera_model", meta.get("camera_model", "PINHOLE"))).upper()
+    stated_model = frame.get("camera_model", meta.get("camera_model"))
+    # No model: a perspective camera with the distortion given, as nerfstudio reads it.
+    model = "OPENCV" if stated_model is None else str(stated_model).upper()
     if model not in SUPPORTED_CAMERA_MODELS:
         raise UnsupportedCameraError(
             f"camera_model {model!r} is not supported (only {SUPPORTED_CAMERA_MODELS}): "
@@ -440,13 +446,18 @@ def _frame_camera(
     coeffs = {k: _number(meta, frame, k) or 0.0 for k in ("k1", "k2", "p1", "p2", "k3", "k4")}
     if model != "OPENCV" and any(coeffs.values()):
         raise UnsupportedCameraError(
-            f"camera_model {model} has no distortion, yet distortion is given", i, path
+            f"camera_model {model} has no distortion, yet distortion is given (leave "
+            "camera_model out, or give OPENCV, to have it undistorted)",
+            i,
+            path,
         )
     if coeffs["k4"]:
         raise UnsupportedCameraError(
             "distortion k4 is not supported (OPENCV: k1-k3, p1, p2)", i, path
         )
     dist = np.array([coeffs[k] for k in ("k1", "k2", "p1", "p2", "k3")])
+    if stated_model is None:
+        model = "OPENCV, camera_model absent"
     return intrinsic_cv_from_nerfstudio(fl_x, fl_y, cx, cy), dist, model
 
 

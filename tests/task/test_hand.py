@@ -29,3 +29,60 @@ def test_real_panda_numbers_and_validation():
         HandGeometry(tip_z=-0.01)
     with pytest.raises(ValueError):
         HandGeometry(palm_width=0.1)
+
+
+def _fields(hand: HandGeometry) -> dict[str, float]:
+    import dataclasses
+
+    return dataclasses.asdict(hand)
+
+
+def test_a_hand_loads_from_a_name_a_json_or_toml_file_or_an_entry_point(tmp_path):
+    import json
+
+    from rgbgrasp_task.hand import load_hand
+
+    assert load_hand("panda") is PANDA_HAND and load_hand("simulated") is SIMULATED_PANDA_HAND
+    wide = {**_fields(PANDA_HAND), "max_width": 0.1, "palm_width": 0.14}
+    (tmp_path / "wide.json").write_text(json.dumps(wide))
+    (tmp_path / "wide.toml").write_text("".join(f"{k} = {v}\n" for k, v in wide.items()))
+    assert load_hand(str(tmp_path / "wide.json")) == HandGeometry(**wide)
+    assert load_hand(str(tmp_path / "wide.toml")) == HandGeometry(**wide)
+    assert load_hand("rgbgrasp_task.hand:SIMULATED_PANDA_HAND") is SIMULATED_PANDA_HAND
+    assert load_hand("rgbgrasp_task.hand:HandGeometry") == HandGeometry()  # a factory is called
+    assert load_hand(PANDA_HAND) is PANDA_HAND
+
+
+def test_a_hand_file_must_give_every_field_and_no_other(tmp_path):
+    import json
+
+    from rgbgrasp_task.hand import load_hand
+
+    partial = tmp_path / "partial.json"
+    partial.write_text(json.dumps({"max_width": 0.085}))
+    with pytest.raises(ValueError, match="missing: finger_width, .*tcp_z_in_flange"):
+        load_hand(str(partial))
+    typo = tmp_path / "typo.json"
+    typo.write_text(json.dumps({**_fields(PANDA_HAND), "max_widht": 0.085}))
+    with pytest.raises(ValueError, match="unknown: max_widht"):
+        load_hand(str(typo))
+    text = tmp_path / "text.json"
+    text.write_text(json.dumps({**_fields(PANDA_HAND), "max_width": "85 mm"}))
+    with pytest.raises(ValueError, match="max_width must be a number"):
+        load_hand(str(text))
+    narrow = tmp_path / "narrow.toml"
+    narrow.write_text(
+        "".join(f"{k} = {v}\n" for k, v in {**_fields(PANDA_HAND), "palm_width": 0.05}.items())
+    )
+    with pytest.raises(ValueError, match="narrow.toml: the palm must span"):
+        load_hand(str(narrow))
+    broken = tmp_path / "broken.toml"
+    broken.write_text("max_width = = 1")
+    with pytest.raises(ValueError, match="broken.toml"):
+        load_hand(str(broken))
+    with pytest.raises(ValueError, match="does not exist"):
+        load_hand(str(tmp_path / "absent.json"))
+    with pytest.raises(ValueError, match="not a HandGeometry"):
+        load_hand("rgbgrasp_task.hand:HANDS")
+    with pytest.raises(ValueError, match="none of"):
+        load_hand("robotiq")
