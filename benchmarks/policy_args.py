@@ -5,9 +5,10 @@
 `--detector-option` / `--reconstructor-option KEY=VALUE` adding keyword arguments (VALUE read as
 JSON or else kept as text; dotted keys such as `trainer.steps=300` passed through for the agent
 to resolve); a method with replaced parts is recorded as the variant `<method>+<part>`
-(`variant_name`). `--policy [NAME=]MODULE:ATTR` is any callable that takes the workspace and
-returns a policy; `--policy-config FILE.json` holds keyword arguments for every policy's factory
-(the command line's options win). `benchmarks.clutter_removal` and
+(`variant_name`: a registered part by its name, a user's by its whole entry point).
+`--policy [NAME=]MODULE:ATTR` is any callable that takes the workspace and returns a policy;
+`--policy-config FILE.json` holds keyword arguments for every policy's factory (the command
+line's options win). `benchmarks.clutter_removal` and
 `benchmarks.decision_benchmark` both take them.
 """
 
@@ -22,7 +23,7 @@ from typing import Any
 
 from rgbgrasp_env.protocol import PolicySpec, method_spec, user_policy_spec
 from rgbgrasp_task.options import parse_options
-from rgbgrasp_task.registry import is_entry_point, resolve_entry_point, short_name
+from rgbgrasp_task.registry import is_entry_point, resolve_entry_point
 
 POLICY_FLAGS = (
     "methods",
@@ -152,10 +153,11 @@ def builtin_method_specs(
 
 
 def variant_name(method: str, detector: str | None, reconstructor: str | None) -> str:
-    """A method's name in the records when parts replace its own: "gt-depth+vgn",
-    "rgbd-fused+MyDetector" (an entry point by its attribute), so that run directories of
+    """A method's name in the records when parts replace its own: a registered part by its
+    name ("gt-depth+vgn"), a user's "module:attr" by all of it ("gt-depth+my_vgn:make"), so
+    that two plug-ins exporting the same attribute name stay apart, and run directories of
     several variants go into one report without their rounds colliding."""
-    parts = [short_name(p) for p in (reconstructor, detector) if p]
+    parts = [p for p in (reconstructor, detector) if p]
     return "+".join([method, *parts])
 
 

@@ -56,7 +56,7 @@ def test_a_users_policy_detector_and_trajectory_run_through_the_command_line(tmp
     assert done.returncode == 0, done.stderr
     config = load_config(run_dir)
     # A method whose detector is replaced is a variant of its own name in the records.
-    assert config.policy_names == ("gt-depth+TopDetector", "make")
+    assert config.policy_names == ("gt-depth+mydetectors:TopDetector", "make")
     assert config.trajectories == ("approach", label)
     rounds = read_jsonl(run_dir / "rounds.jsonl")
     assert len(rounds) == 4  # 2 policies x 2 trajectories
@@ -65,12 +65,14 @@ def test_a_users_policy_detector_and_trajectory_run_through_the_command_line(tmp
     assert (mine["policy"], mine["detector"]) == ("mypolicies:make", None)
     assert mine["trajectory_file"] == str((tmp_path / "views.npy").resolve())
     assert abs(mine["view_range_deg"] - 60.0) < 1e-3  # measured about the scene by the env
-    oracle = by[("gt-depth+TopDetector", "approach")]
+    oracle = by[("gt-depth+mydetectors:TopDetector", "approach")]
     assert (oracle["policy"], oracle["detector"]) == ("gt-depth", "mydetectors:TopDetector")
     attempts = read_jsonl(run_dir / "attempts.jsonl")
-    assert {a["method"] for a in attempts} == {"gt-depth+TopDetector", "make"}
+    assert {a["method"] for a in attempts} == {"gt-depth+mydetectors:TopDetector", "make"}
     # TopDetector returns one grasp per cloud; the user's policy reports no extras.
-    assert all(a["num_grasps"] == 1 for a in attempts if a["method"] == "gt-depth+TopDetector")
+    assert all(
+        a["num_grasps"] == 1 for a in attempts if a["method"] == "gt-depth+mydetectors:TopDetector"
+    )
     assert all(a["score"] is None for a in attempts if a["method"] == "make")
     summary = json.loads((run_dir / "summary.json").read_text())
     assert {(r["method"], r["trajectory"]) for r in summary["rows"]} == set(by)
