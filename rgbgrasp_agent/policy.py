@@ -107,10 +107,13 @@ def feasible(
     return inside and 0.0 < grasp.width <= max_width and float(grasp.approach[2]) <= 0.0
 
 
-def select_best_feasible(grasps: Sequence[Grasp], workspace: WorkspaceLike) -> Grasp | None:
-    """The highest-scored grasp that `feasible` accepts; None when there is none."""
+def select_best_feasible(
+    grasps: Sequence[Grasp], workspace: WorkspaceLike, hand: HandGeometry = PANDA_HAND
+) -> Grasp | None:
+    """The highest-scored grasp that `feasible` accepts for `hand`'s opening; None when there
+    is none."""
     ranked = sorted(grasps, key=lambda g: -g.score)
-    return next((g for g in ranked if feasible(g, workspace)), None)
+    return next((g for g in ranked if feasible(g, workspace, hand.max_width)), None)
 
 
 def select_best(grasps: Sequence[Grasp], workspace: WorkspaceLike) -> Grasp | None:
@@ -144,7 +147,8 @@ class GraspingAgent:
         detector: scene estimate -> ranked grasps (a `GraspDetector`).
         workspace: where to look and grasp (a `Workspace`, anything with `.lower`/`.upper`,
             metres, world, or a `(lower, upper)` pair).
-        select: a rule name from `SELECT_RULES` or a callable `(grasps, workspace) -> Grasp | None`.
+        select: a rule name from `SELECT_RULES` or a callable `(grasps, workspace) -> Grasp | None`
+            (one with a `hand` parameter also gets `hand`).
         detect_seed: seed handed to the detector on every call (same scene, same grasps).
         hand: the hand that executes the grasps (the detector plans with it unless it was built
             with a hand of its own; feasibility checks its opening).
@@ -233,7 +237,9 @@ class GraspingAgent:
         t2 = time.perf_counter()
         num_points = len(scene.cloud) if scene.cloud_built else None
         # An empty cloud is "nothing seen", whatever a detector made of it.
-        grasp = None if num_points == 0 else self.select(grasps, self.workspace)
+        # A rule that takes the hand (best-feasible: its opening) gets the agent's.
+        hand = {"hand": self.hand} if _accepts(self.select, "hand") else {}
+        grasp = None if num_points == 0 else self.select(grasps, self.workspace, **hand)
         timing = {
             "reconstruct_s": t1 - t0,
             "cloud_s": scene.cloud_seconds,

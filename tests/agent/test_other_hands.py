@@ -102,3 +102,40 @@ def test_the_capture_command_plans_for_a_hand_file(tmp_path: Path, robotiq):
     (tmp_path / "bad.json").write_text(json.dumps({"max_width": 0.085}))
     with pytest.raises(SystemExit, match="error: hand file .*bad.json.* missing: finger_width"):
         main([*argv, "--hand", str(tmp_path / "bad.json"), "--out", str(tmp_path / "bad")])
+
+
+def test_the_agent_selects_a_grasp_as_wide_as_its_hand_opens(workspace, robotiq):
+    """The agent's best-feasible rule checks the opening of the agent's hand, not the Panda's:
+    an 83 mm grasp is executable with the 2F-85 and not with the Panda."""
+    from rgbgrasp_agent.policy import GraspingAgent, select_best_feasible
+    from rgbgrasp_task.grasp import Grasp
+
+    down = np.eye(4)
+    down[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    down[:3, 3] = workspace.center
+    wide = Grasp(down, 0.083, score=1.0)
+    assert select_best_feasible([wide], workspace) is None  # the Panda's 80 mm
+    assert select_best_feasible([wide], workspace, hand=robotiq) is wide
+
+    class OneView:
+        uses_ground_truth = False
+
+        def reconstruct(self, obs):
+            return self
+
+        cam2world_cv, intrinsic_cv, image_size = np.eye(4)[None], np.eye(3), (1, 1)
+
+        def depth_maps(self, stride=1):
+            return {}
+
+        def point_cloud(self, workspace):
+            return np.zeros((0, 3))
+
+    class Wide:
+        def detect(self, scene, *, seed=None):
+            return [wide]
+
+    obs = {"rgb": np.zeros((1, 1, 1, 3), np.uint8)}
+    for hand, expected in ((PANDA_HAND, None), (robotiq, wide)):
+        plan = GraspingAgent(OneView(), Wide(), workspace, hand=hand).decide(obs)
+        assert plan.grasp == expected
