@@ -1,9 +1,10 @@
 """The `Grasp` record and the pose conversions around it.
 
-A grasp is a pose of the Panda hand's TCP frame in the world frame (z up, table top at z = 0,
+A grasp is a pose of the hand's TCP frame in the world frame (z up, table top at z = 0,
 metres): origin at the TCP, between the centres of the two fingertip pads, where the object sits
-when grasped; z along the approach direction (from the hand towards the object); y along the
-finger closing direction; x = y x z. Quaternions are unit and w first (w, x, y, z), as in MuJoCo.
+when grasped (`rgbgrasp_task.hand.HandGeometry` places the hand's boxes around it); z along the
+approach direction (from the hand towards the object); y along the finger closing direction;
+x = y x z. Quaternions are unit and w first (w, x, y, z), as in MuJoCo.
 """
 
 from __future__ import annotations
@@ -32,7 +33,11 @@ class Grasp:
     score: float
     """Quality, higher is better; the built-in detector's lies in [0, 1]."""
     depth: float = 0.0
-    """How far the fingertips reach past the first surface met along the approach, metres."""
+    """How far the fingertips reach past the first surface met along the approach, metres, as
+    the detector reckons it. Information only: `rgbgrasp_agent.from_images` writes it
+    (`depth_m`), and neither the agent's selection nor the environment reads it; the
+    environment executes `T_world_tcp` and `width`, so a detector puts the TCP where the grasp
+    closes."""
     info: dict = field(default_factory=dict, compare=False, hash=False)
     """Detector-specific extras (e.g. score terms); not part of equality."""
 

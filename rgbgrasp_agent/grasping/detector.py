@@ -20,17 +20,51 @@ from rgbgrasp_task.grasp import Grasp
 
 @runtime_checkable
 class GraspDetector(Protocol):
-    """Scene estimate in, ranked grasps out."""
+    """Scene estimate in, ranked grasps out.
+
+    What a detector receives (`SceneEstimate`; world frame, metres):
+
+    - `scene.depth_maps(stride)`: `{view index: (ceil(H / stride), ceil(W / stride)) float32
+      z-depth}` for the views the reconstruction estimates, which need not be all of them
+      (`rgbd-single` gives the last view only; the NeRF, `rgbd-fused` and `gt-depth` every
+      view). 0 marks a pixel without an estimate; a map never holds NaN, an infinity or a
+      negative value (the scene turns those of a user's reconstruction into 0).
+    - `scene.cam2world_cv[i]`: view i's OpenCV camera-to-world pose `T_world_cam` (x right,
+      y down, z forward). `scene.intrinsics(stride)`: the one (3, 3) K, pixels, that every
+      view shares (the environment has one wrist camera; a capture folder's frames are
+      resampled to its first frame's K), at that stride. Pixel (0, 0) is the centre of the
+      top-left pixel: the map's entry [i, j] is the depth along the ray through
+      `K^-1 (j, i, 1)`, as `rgbgrasp_task.frames.backproject` reads it (nerfstudio, COLMAP and
+      instant-ngp put that centre at (0.5, 0.5): `frames.intrinsic_cv_from_nerfstudio`).
+    - `scene.cloud`: the cleaned cloud of those maps in the workspace, built on first access
+      (a detector that reads only the depth maps never pays for it); `scene.rgb`,
+      `scene.workspace`, `scene.hand` (plan with its boxes; the agent's selection checks its
+      opening).
+
+    What it returns: `Grasp` records (`rgbgrasp_task.grasp`), best first. The agent's default
+    rule (`rgbgrasp_agent.policy.select_best_feasible`) executes the highest-scored feasible
+    one: the TCP pose `T_world_tcp` and `width` are what the robot executes; `Grasp.depth` is
+    information only (`from_images` writes it), read by neither the selection nor the
+    environment.
+
+    What the records keep of it: a run directory stores each policy's record
+    (`rgbgrasp_task.config_record`), which holds the detector's class and every public
+    attribute, recursively (arrays, tensors and long lists of numbers by a SHA-256 of their
+    values), and refuses a resume when it changed. Name attributes that are state rather than
+    configuration (counters, caches, timings) in a class attribute,
+    `record_excludes = ("last_counts",)`, or define `config_record()` to return the JSON that
+    says what the detector is.
+    """
 
     def detect(self, scene: SceneEstimate, *, seed: int | None = None) -> list[Grasp]:
         """Grasps on the scene, best first; an empty list when nothing is graspable.
 
         Args:
-            scene: the observation's reconstruction: `scene.cloud` (built on first access, so
-                a detector that reads only `scene.depth_maps(stride)` never pays for it),
-                `scene.cam2world_cv`, `scene.intrinsics(stride)`, `scene.workspace`,
-                `scene.hand`.
-            seed: seeds any sampling; the same inputs and seed give the same grasps.
+            scene: the observation's reconstruction (see the class docstring).
+            seed: seeds any sampling; the same inputs and seed must give the same grasps
+                (`--verify` of the decision benchmark replays decisions on it). The agent
+                (`GraspingAgent`) passes its `detect_seed`, 0, on every call, so a detector's
+                own choice for `seed=None` (a random draw, say) never takes effect there.
         """
         ...
 

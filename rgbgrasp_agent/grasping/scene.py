@@ -41,10 +41,14 @@ class SceneEstimate:
 
     Args:
         cam2world_cv: (V, 4, 4) OpenCV camera-to-world poses of the observation's views.
-        intrinsic_cv: (3, 3) intrinsics of the full-size views, pixels.
+        intrinsic_cv: (3, 3) intrinsics of the full-size views, pixels, one K that every view
+            shares; pixel (0, 0) is the centre of the top-left pixel (OpenCV's convention, not
+            nerfstudio's 0.5).
         image_size: (H, W) of the full-size views, pixels.
         depth_maps: `stride -> {view index: (ceil(H / stride), ceil(W / stride)) float32 z-depth}`
-            at the pixels (stride * i, stride * j); the views the reconstruction estimates.
+            at the pixels (stride * i, stride * j); the views the reconstruction estimates,
+            which may be some of them only (`rgbd-single`: the last). 0 = no estimate; NaN,
+            infinite and negative values become 0 too (`depth_maps`).
         cloud: `() -> PointCloud`, the cleaned cloud in the workspace; called once, on the first
             access to `cloud`.
         workspace: where the clutter is and grasps may be.
@@ -185,11 +189,29 @@ class SceneEstimate:
         )
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
-        """{view index: z-depth map (m)} at pixels (stride * i, stride * j); cached per stride."""
+        """{view index: z-depth map (m)} at pixels (stride * i, stride * j) of the views the
+        reconstruction estimates; cached per stride. 0 is "no estimate"; a NaN, infinite or
+        negative value that a reconstruction gives is 0 here as well (the map copied, never
+        changed in place), so a detector meets one marker of a missing pixel only."""
         if stride not in self._depth_cache:
-            self._depth_cache[stride] = dict(self._depth_maps(stride))
+            self._depth_cache[stride] = {
+                view: _no_estimate_as_zero(depth)
+                for view, depth in self._depth_maps(stride).items()
+            }
         return self._depth_cache[stride]
 
     def intrinsics(self, stride: int = 1) -> np.ndarray:
         """(3, 3) intrinsics of the depth maps at `stride` (`depth_maps(stride)`)."""
         return strided_intrinsics(self.intrinsic_cv, stride)
+
+
+def _no_estimate_as_zero(depth: np.ndarray) -> np.ndarray:
+    """`depth` with its NaN, infinite and negative values set to 0 (a copy), or `depth` itself
+    when it holds none."""
+    depth = np.asarray(depth)
+    if depth.dtype.kind != "f":
+        return depth
+    invalid = ~np.isfinite(depth) | (depth < 0)
+    if not invalid.any():
+        return depth
+    return np.where(invalid, 0, depth).astype(depth.dtype)

@@ -52,7 +52,14 @@ class Reconstruction(Protocol):
 
 @runtime_checkable
 class Reconstructor(Protocol):
-    """Observation in, `Reconstruction` out."""
+    """Observation in, `Reconstruction` out.
+
+    A run directory records what each policy is made of (`rgbgrasp_task.config_record`): the
+    reconstructor's class and every public attribute, recursively (arrays, tensors and long
+    lists of numbers by a SHA-256), and a resume whose record differs is refused. Name the
+    attributes that are state, not configuration (caches, counters), in a class attribute
+    `record_excludes`, or define `config_record()`; the same holds for a `GraspDetector`.
+    """
 
     uses_ground_truth: bool
     """True only for oracles that read ground truth (`gt_depth`) from the observation dict;
