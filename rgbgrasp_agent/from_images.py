@@ -48,10 +48,11 @@ depth images. The `gt-depth` oracle needs ground truth and is refused (a folder'
 views, poses and settings give the same grasps as in the simulator.
 
 Writes to OUT: `grasps.json` (the ranked grasps, which one was selected or why none was, the
-method, hand, workspace, what the reader did to the capture, and the timing of each stage),
-`cloud.ply` (the reconstruction's cleaned points, coloured from the views), and
-`views_with_grasps.png` (the top grasps' hand outlines on the first and last view; the selected
-one green).
+method and the parts that replaced its own as given (`detector`, `reconstructor`: a name or
+the whole "module:attr"), the hand's name and fields, the workspace, what the reader did to
+the capture, and the timing of each stage), `cloud.ply` (the reconstruction's cleaned points,
+coloured from the views), and `views_with_grasps.png` (the top grasps' hand outlines on the
+first and last view; the selected one green).
 """
 
 from __future__ import annotations
@@ -404,7 +405,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         )
     except (ValueError, RuntimeError) as error:  # CaptureError is a ValueError
         raise SystemExit(f"error: {error}") from None
-    payload = write_outputs(args.out, result, method=args.method, top_k=args.top_k)
+    parts = {"detector": args.detector, "reconstructor": args.reconstructor}  # None: the method's
+    payload = write_outputs(args.out, result, method=args.method, top_k=args.top_k, extra=parts)
     timing = payload["timing"]
     print(
         f"{len(result.capture.rgb)} views {result.capture.image_size[1]}x"

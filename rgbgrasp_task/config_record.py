@@ -6,7 +6,8 @@ weights) is refused instead of mixing old and new records under one name.
 The record is read off the built object, not off the options that built it, so defaults that
 the options leave unsaid are in it: a part's own `config_record()` when it has one, else its
 class and its public attributes, recursively (dataclasses field by field, functions by
-"module:qualname", torch modules and arrays by a SHA-256 of their values). Left out: private
+"module:qualname", torch modules, arrays and lists of more than `MAX_LISTED_NUMBERS` numbers
+by a SHA-256 of their values, so a 40^3 grid is a line, not 64,000 numbers). Left out: private
 attributes (`_name`), those a class names in `record_excludes` (what it measured, where it
 keeps things), and whatever holds no value of its own (an object with no attributes, such as a
 `torch.device`: where a part computes, not what). A part whose attributes change from one
@@ -27,6 +28,9 @@ from typing import Any
 
 MAX_DEPTH = 8
 """Nesting beyond which a record names an object's class only (a guard against cycles)."""
+MAX_LISTED_NUMBERS = 64
+"""A list or tuple of numbers (nested: a grid) with more entries than this is recorded by its
+shape and a SHA-256 of its values, as an array is; shorter ones are listed."""
 
 
 def config_record(part: Any) -> Any:
@@ -120,6 +124,9 @@ def _record(value: Any, depth: int, seen: set[int]) -> Any:
     if isinstance(value, Mapping):
         return {str(k): _record(v, depth + 1, seen) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
+        digest = _number_list_digest(value)
+        if digest is not None:
+            return digest
         return [_record(v, depth + 1, seen) for v in value]
     if isinstance(value, (set, frozenset)):
         return sorted((_record(v, depth + 1, seen) for v in value), key=json.dumps)
@@ -168,6 +175,24 @@ def _array_digest(value: Any) -> dict | None:
         digest = hashlib.sha256(f"{a.dtype}{a.shape}".encode() + a.tobytes()).hexdigest()
         return {"class": "numpy.ndarray", "sha256": digest}
     return None
+
+
+def _number_list_digest(value: list | tuple) -> dict | None:
+    """{"class", "shape", "sha256"} of a (nested) list or tuple of more than
+    `MAX_LISTED_NUMBERS` numbers, else None."""
+    import numpy as np
+
+    if len(value) == 0 or not isinstance(value[0], (int, float, list, tuple)):
+        return None
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError):  # ragged, or not numbers
+        return None
+    if a.dtype.kind not in "biuf" or a.size <= MAX_LISTED_NUMBERS:
+        return None
+    a = np.ascontiguousarray(a)
+    digest = hashlib.sha256(f"{a.dtype}{a.shape}".encode() + a.tobytes()).hexdigest()
+    return {"class": type(value).__name__, "shape": list(a.shape), "sha256": digest}
 
 
 def _tensor_bytes(tensor: Any) -> bytes:

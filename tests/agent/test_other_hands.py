@@ -93,11 +93,14 @@ def test_the_capture_command_plans_for_a_hand_file(tmp_path: Path, robotiq):
     main([*argv, "--hand", str(ROBOTIQ_FILE), "--out", str(tmp_path / "out")])
     result = json.loads((tmp_path / "out" / "grasps.json").read_text())
     assert result["hand"] == "custom"
+    assert (result["detector"], result["reconstructor"]) == (None, None)  # the method's own
     assert result["hand_geometry_m"] == dataclasses.asdict(robotiq)
     assert result["selected_rank"] == 1
     assert all(g["width_m"] <= robotiq.max_width for g in result["grasps"])
-    panda = main([*argv, "--hand", "panda", "--out", str(tmp_path / "panda")])
+    entry = "rgbgrasp_agent.grasping.antipodal:AntipodalGraspDetector"
+    panda = main([*argv, "--hand", "panda", "--detector", entry, "--out", str(tmp_path / "p")])
     assert panda["hand_geometry_m"] == dataclasses.asdict(PANDA_HAND)
+    assert panda["detector"] == entry  # a user's part by its whole entry point
     assert panda["grasps"] != result["grasps"]  # the 2F-85's boxes give other grasps
     (tmp_path / "bad.json").write_text(json.dumps({"max_width": 0.085}))
     with pytest.raises(SystemExit, match="error: hand file .*bad.json.* missing: finger_width"):
