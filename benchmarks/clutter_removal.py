@@ -73,13 +73,10 @@ def benchmark_config(
     methods: Sequence[str] = DEFAULT_METHODS,
     *,
     nerf_steps: int | None = None,
-    nerf_warm_start_steps: int | None = None,
     **fields: Any,
 ) -> ProtocolConfig:
     """The config of built-in `methods` with `ProtocolConfig` `fields` (what `--methods` builds)."""
-    specs = builtin_method_specs(
-        methods, nerf_steps=nerf_steps, nerf_warm_start_steps=nerf_warm_start_steps
-    )
+    specs = builtin_method_specs(methods, nerf_steps=nerf_steps)
     return ProtocolConfig(policies=tuple(specs), **fields)
 
 

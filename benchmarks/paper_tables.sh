@@ -13,9 +13,10 @@ export MUJOCO_GL="${MUJOCO_GL:-egl}"
 run approach_rgbd --methods rgbd-single rgbd-fused gt-depth \
   --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20
 # The NeRF methods train from scratch on every observation, as the paper does. A warm start from
-# the round's previous NeRF (--nerf-warm-start-steps) takes a third of the time but changes the
-# method: with uniform rays a lifted object survived as a ghost that grasps closed on, and the
-# change-focused rays that remove it cost depth accuracy (benchmarks/results/nerf_warm_start.md).
+# the round's previous NeRF (the plug-in benchmarks/studies/warm_start.py) takes a third of the
+# time but changes the method: with uniform rays a lifted object survived as a ghost that grasps
+# closed on, and the change-focused rays that remove it cost depth accuracy
+# (benchmarks/results/nerf_warm_start.md).
 run approach_nerf --methods rgbgrasp rgbgrasp-no-rank instant-ngp \
   --scenes pile packed --materials diffuse mixed --trajectories approach --rounds 20
 # Table I-II shape: view ranges for the NeRF methods, mixed materials.

@@ -33,7 +33,6 @@ POLICY_FLAGS = (
     "reconstructor_option",
     "policy_config",
     "nerf_steps",
-    "nerf_warm_start_steps",
     "variant",
 )
 """The options that `add_policy_arguments` adds (their `argparse` destinations)."""
@@ -91,12 +90,6 @@ def add_policy_arguments(
         "--reconstructor-option steps=N)",
     )
     pols.add_argument(
-        "--nerf-warm-start-steps",
-        type=int,
-        help="attempts after a round's first warm-start from its previous NeRF and train this "
-        "many steps (benchmarks/studies/nerf_warm_start.py); default: from scratch, as the paper",
-    )
-    pols.add_argument(
         "--variant",
         metavar="NAME",
         help="the records' name of the one method given, run with other options (e.g. "
@@ -122,11 +115,10 @@ def builtin_method_specs(
     reconstructor: str | None = None,
     reconstructor_options: Mapping[str, Any] | None = None,
     nerf_steps: int | None = None,
-    nerf_warm_start_steps: int | None = None,
 ) -> list[PolicySpec]:
     """The specs of built-in methods: `options` (a policy config file's) first, then the parts
-    and options given; `nerf_steps` / `nerf_warm_start_steps` go into the NeRF methods'
-    reconstructor options as `steps` / `warm_start_steps`."""
+    and options given; `nerf_steps` goes into the NeRF methods' reconstructor options as
+    `steps`."""
     specs = []
     for method in methods:
         base = dict(options or {})
@@ -134,8 +126,6 @@ def builtin_method_specs(
         if is_nerf_method(method):
             if nerf_steps is not None:
                 recon["steps"] = nerf_steps
-            if nerf_warm_start_steps is not None:
-                recon["warm_start_steps"] = nerf_warm_start_steps
         part_detector = detector or base.pop("detector", None)
         part_reconstructor = reconstructor or base.pop("reconstructor", None)
         spec = method_spec(
@@ -227,7 +217,6 @@ def build_policies(args: argparse.Namespace, default_methods: Sequence[str]) -> 
             reconstructor=args.reconstructor,
             reconstructor_options=_options(args.reconstructor_option, "--reconstructor-option"),
             nerf_steps=args.nerf_steps,
-            nerf_warm_start_steps=args.nerf_warm_start_steps,
         )
     variant = getattr(args, "variant", None)
     if variant is not None:

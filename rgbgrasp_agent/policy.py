@@ -27,17 +27,14 @@ Hand, unless the environment was made with `fingers="gymnasium-robotics"`)::
     env = gym.make("RGBGrasp/Pile-v1", sensor_depth=True)   # the RGB-D baselines need it
     agent = make_agent("rgbd-fused", env.unwrapped.workspace, hand=env.unwrapped.hand)
     obs, info = env.reset(seed=0)
-    agent.reset()          # a new round (a warm-started NeRF forgets the last one)
+    agent.reset()          # a new round (parts that keep state between attempts forget it)
     terminated = truncated = False
     while not (terminated or truncated):
         obs, reward, terminated, truncated, info = env.step(agent.act(obs))
 
-The NeRF methods train from scratch on every observation, as the paper does; with
-`reconstructor_options={"warm_start_steps": 100}` each attempt after the first of a round
-continues from the previous NeRF for 100 steps instead: a third of the time, but a lifted
-object can survive as a ghost that grasps close on (`benchmarks/results/nerf_warm_start.md`;
-the clutter benchmark trains from scratch). Dotted options reach nested NeRF settings:
-`reconstructor_options={"trainer.steps": 200, "loss.rank_weight": 0.05}`.
+The NeRF methods train from scratch on every observation, as the paper does. Dotted options
+reach nested NeRF settings: `reconstructor_options={"trainer.steps": 200,
+"loss.rank_weight": 0.05}`.
 
 Plugging in your own parts: a detector is anything with `detect(scene, *, seed=None) ->
 [Grasp]` (`rgbgrasp_agent.grasping`), a reconstructor anything with `uses_ground_truth = False`
@@ -173,7 +170,7 @@ class GraspingAgent:
 
     def reset(self) -> None:
         """Start of a clutter-removal round (call after `env.reset`): parts that carry state
-        from one attempt to the next (a warm-started NeRF) forget it."""
+        from one attempt to the next forget it."""
         for part in (self.reconstructor, self.detector):
             reset = getattr(part, "reset", None)
             if callable(reset):
@@ -183,12 +180,8 @@ class GraspingAgent:
         self, reconstruction: Reconstruction, obs: Mapping[str, np.ndarray]
     ) -> SceneEstimate:
         """The detector's view of `reconstruction`: its depth maps and cameras, and its cleaned
-        cloud built on first access, and its obstacle points and other readings where it has
-        them, and its density where it is a field (`SceneEstimate.density`); its surfaces are
-        true (`SceneEstimate.true_surfaces`) for the ground-truth oracle alone."""
-        obstacle_points = getattr(reconstruction, "obstacle_points", None)
-        alternative_clouds = getattr(reconstruction, "alternative_clouds", None)
-        alternatives = {} if alternative_clouds is None else alternative_clouds(self.workspace)
+        cloud built on first access; its surfaces are true (`SceneEstimate.true_surfaces`)
+        for the ground-truth oracle alone."""
         return SceneEstimate(
             cam2world_cv=reconstruction.cam2world_cv,
             intrinsic_cv=reconstruction.intrinsic_cv,
@@ -198,14 +191,6 @@ class GraspingAgent:
             workspace=self.workspace,
             hand=self.hand,
             rgb=obs.get("rgb"),
-            obstacles=None
-            if obstacle_points is None
-            else lambda: PointCloud(obstacle_points(self.workspace)),
-            alternatives={
-                name: lambda cloud=cloud: PointCloud(cloud())
-                for name, cloud in alternatives.items()
-            },
-            density=getattr(reconstruction, "density_per_m", None),
             true_surfaces=self.uses_ground_truth,
         )
 
@@ -276,7 +261,7 @@ class VectorAgents:
     sub-environment, acting on the batched observations.
 
     Each sub-environment has its own agent, so parts that keep state from one attempt to the
-    next (a warm-started NeRF) keep it per round. Written for the vector environments' default
+    next keep it per round. Written for the vector environments' default
     autoreset (`AutoresetMode.NEXT_STEP`): the step after a sub-environment's round ended resets
     it and ignores its action, so pass that step's `ended` and the agent of such a
     sub-environment is reset instead of planning::

@@ -49,10 +49,13 @@ def record_differences(
     fields only `new` has (a setting added to the code since `old` was recorded) go there
     instead, as `"path: value"`, unless the class names the setting in its
     `settings_before_they_existed` with another value than `new`'s: a default that changed
-    what the code does is a difference."""
+    what the code does is a difference. A field only `old` has (a setting removed from the
+    code since) is no difference where the class `new` names lists it in its `settings_removed`
+    at `old`'s value (what the code now always does), and a difference otherwise."""
     if isinstance(old, Mapping) and isinstance(new, Mapping):
         differences = []
         before_existed = settings_before_they_existed(new)
+        removed = settings_removed(new)
         for key in sorted(set(old) | set(new), key=str):
             where = f"{path}.{key}" if path else str(key)
             if key not in old:
@@ -66,7 +69,13 @@ def record_differences(
                 else:
                     added.append(f"{where}: {_short(new[key])}")
             elif key not in new:
-                differences.append(f"{where}: {_short(old[key])} -> (absent)")
+                if key not in removed:
+                    differences.append(f"{where}: {_short(old[key])} -> (absent)")
+                elif old[key] != _record(removed[key], 0, set()):
+                    differences.append(
+                        f"{where}: {_short(old[key])} -> (removed: the code now always does "
+                        f"{_short(_record(removed[key], 0, set()))})"
+                    )
             else:
                 differences.extend(record_differences(old[key], new[key], where, added))
         return differences
@@ -80,6 +89,19 @@ def settings_before_they_existed(record: Mapping) -> Mapping[str, Any]:
     it is not yet): for settings added to a class whose default does something else than the
     code did before, what it did before (``{"mlp_backend": "torch"}``); {} for any other record
     or a class that does not import."""
+    return _class_mapping(record, "settings_before_they_existed")
+
+
+def settings_removed(record: Mapping) -> Mapping[str, Any]:
+    """The `settings_removed` of the class a record names (its module imported if it is not
+    yet): for settings removed from a class, the value the code now always behaves as
+    (``{"finger_margin": 0.0}``), so that a record made while the setting existed and held
+    that value is no different; {} for any other record or a class that does not import."""
+    return _class_mapping(record, "settings_removed")
+
+
+def _class_mapping(record: Mapping, attribute: str) -> Mapping[str, Any]:
+    """The mapping `attribute` of the class that `record["class"]` names, or {}."""
     path = record.get("class")
     if not isinstance(path, str):
         return {}
@@ -90,7 +112,7 @@ def settings_before_they_existed(record: Mapping) -> Mapping[str, Any]:
         except Exception:  # noqa: BLE001 - a record of a class gone or elsewhere: nothing known
             return {}
     cls = getattr(sys.modules.get(module), name, None)
-    found = getattr(cls, "settings_before_they_existed", None)
+    found = getattr(cls, attribute, None)
     return found if isinstance(found, Mapping) else {}
 
 

@@ -6,6 +6,12 @@ clutter-removal task and answers it with the protocol's one round loop
 - `nerf_warm_start`: warm-started against from-scratch NeRFs over the observations of a round;
 - `nerf_cloud_stride`: the NeRF cloud's pixel stride, on the states logged rounds decided in.
 
+Plug-ins on the library's extension points, for the studies above and for rerunning variants
+the library no longer ships (`README.md` lists where each removed option went):
+
+- `warm_start`: a reconstructor that continues the round's previous NeRF (wraps the built-in
+  one via `inner`).
+
 On the decision benchmark's frozen states (`benchmarks.decision_benchmark`):
 
 - `approach_contacts`: what the hand touches first when a grasp's approach fails;

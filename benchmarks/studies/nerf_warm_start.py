@@ -7,10 +7,12 @@ scene changes as it does in a round) and reconstructs every observation after th
 
 - `scratch`: from scratch with the preset's steps (the paper);
 - `warm`: warm-started from the same variant's previous reconstruction with each of
-  `--warm-steps` (`NerfReconstructor(warm_start_steps=...)`, the path the benchmark's
-  `--nerf-warm-start-steps` takes), uniform rays as the preset has them;
-- `warm-focus`: the same with half of each batch drawn from the pixels where the previous
-  model disagrees with the new views (`TrainerConfig.change_focus_fraction=0.5`).
+  `--warm-steps` (the plug-in `benchmarks.studies.warm_start.WarmStartReconstructor`), uniform
+  rays as the preset has them.
+
+The committed `nerf_warm_start.md` also holds `warm-focus` rows (half of each batch drawn from
+the pixels where the previous model disagreed with the new views), an option removed from the
+library since: commit 96f0e41 reruns them (`benchmarks/studies/README.md`).
 
 Each observation is scored by the benchmark's depth RMSE over workspace pixels and by whether
 the grasp the agent would execute on its cloud (the benchmark's detector and selection) closes
@@ -28,7 +30,6 @@ Rows go to benchmarks/results/<--name>.{json,md} (default nerf_warm_start).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections import defaultdict
 
 import gymnasium as gym
@@ -37,6 +38,7 @@ import torch
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import RESULTS_DIR, write_results
+from benchmarks.studies.warm_start import WarmStartReconstructor
 from rgbgrasp_agent.nerf import preset
 from rgbgrasp_agent.policy import GraspingAgent, make_agent
 from rgbgrasp_agent.reconstruction.nerf import NerfReconstructor
@@ -88,7 +90,7 @@ class ScoreLaterObservations:
         if self.seen == 0:
             first = self.agents["scratch"].reconstructor.reconstruct(obs)
             for agent in self.agents.values():
-                if agent.reconstructor.warm_start_steps is not None:
+                if isinstance(agent.reconstructor, WarmStartReconstructor):
                     agent.reconstructor.continue_from(first)
         else:
             line = []
@@ -116,14 +118,10 @@ def main() -> None:
     args = parser.parse_args()
 
     config = preset(args.preset)
-    focus = dataclasses.replace(
-        config, trainer=dataclasses.replace(config.trainer, change_focus_fraction=0.5)
-    )
     scratch_steps = args.steps or config.trainer.steps
-    runs = {"scratch": (config, None, scratch_steps)}
+    runs = {"scratch": (None, scratch_steps)}
     for w in args.warm_steps:
-        runs[f"warm {w}"] = (config, w, w)
-        runs[f"warm-focus {w}"] = (focus, w, w)
+        runs[f"warm {w}"] = (w, w)
 
     rows = []
     for scene in args.scenes:
@@ -136,18 +134,16 @@ def main() -> None:
         hand = env.unwrapped.hand  # the fingers the environment executes with
         oracle = make_agent("gt-depth", workspace, hand=hand)
         scores = defaultdict(list)  # run -> [(s, rmse, on nothing)] per later observation
+
+        def reconstructor(warm_steps: int | None, workspace=workspace):
+            scratch = NerfReconstructor(config, workspace, steps=args.steps)
+            return scratch if warm_steps is None else WarmStartReconstructor(scratch, warm_steps)
+
         for seed in range(args.seeds):
             torch.manual_seed(seed)
             agents = {
-                run: make_agent(
-                    None,
-                    workspace,
-                    hand=hand,
-                    reconstructor=NerfReconstructor(
-                        cfg, workspace, steps=args.steps, warm_start_steps=w
-                    ),
-                )
-                for run, (cfg, w, _) in runs.items()
+                run: make_agent(None, workspace, hand=hand, reconstructor=reconstructor(w))
+                for run, (w, _) in runs.items()
             }
             observer = ScoreLaterObservations(
                 env, agents, args.grasps, args.rmse_stride, f"{scene} seed {seed}"
@@ -161,7 +157,7 @@ def main() -> None:
         if not scores["scratch"]:
             continue
         base = np.asarray(scores["scratch"])
-        for run, (cfg, _, steps) in runs.items():
+        for run, (_, steps) in runs.items():
             a = np.asarray(scores[run])
             rows.append(
                 {
@@ -170,9 +166,6 @@ def main() -> None:
                     "materials": args.materials,
                     "start": run.split()[0],
                     "steps": steps,
-                    "change_focus_fraction": None
-                    if run == "scratch"
-                    else cfg.trainer.change_focus_fraction,
                     "observations": len(a),
                     "reconstruct_s": round(float(a[:, 0].mean()), 3),
                     "depth_rmse_m": round(float(a[:, 1].mean()), 6),

@@ -18,15 +18,10 @@ DETECTORS: Registry = Registry(
     {
         "antipodal": "rgbgrasp_agent.grasping.antipodal:AntipodalGraspDetector",
         "vgn": "rgbgrasp_agent.grasping.vgn:VGNDetector",
-        "agreeing": "rgbgrasp_agent.grasping.agreement:AgreeingDetector",
-        "field-checked": "rgbgrasp_agent.grasping.field_check:FieldCheckedDetector",
     },
 )
 """Grasp detectors by name: `antipodal` (built in, on the cloud), `vgn` (VGN's network on a
-TSDF of the depth maps; needs `checkpoint=<path>`), `agreeing` (a base detector's grasps
-that the reconstruction's other readings agree on; `base="antipodal"` by default) and
-`field-checked` (a base detector's grasps whose fingers sweep through none of a NeRF's density;
-`base="antipodal"` by default)."""
+TSDF of the depth maps; needs `checkpoint=<path>`)."""
 
 register_detector = DETECTORS.register
 unregister_detector = DETECTORS.unregister

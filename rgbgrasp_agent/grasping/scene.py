@@ -50,18 +50,6 @@ class SceneEstimate:
         workspace: where the clutter is and grasps may be.
         hand: the hand that executes the grasps.
         rgb: (V, H, W, 3) uint8 views, or None.
-        obstacles: `() -> PointCloud` of material the reconstruction is unsure of and that may
-            lie in front of the cloud's surfaces (`NerfReconstruction.obstacle_points`), called
-            on first access to `obstacle_cloud`; None where the reconstruction gives none.
-        alternatives: `{name: () -> PointCloud}`, other readings of the same reconstruction
-            (another depth per ray of the same NeRF: `NerfReconstructor(agreement_readouts=
-            ...)`), each built on first access to `alternative(name).cloud`; a detector that
-            wants the grasps the readings agree on asks for them (`grasping.agreement`).
-        density: `(N, 3) world points -> (N,)` optical density of the reconstruction there,
-            per metre (a ray through a length L of density d loses 1 - exp(-d L) of its light:
-            `NerfReconstruction.density_per_m`), or None where the reconstruction is no field
-            (a depth sensor, a point cloud). A detector reads it through `density` to check
-            the volume a hand sweeps against the field itself (`grasping.field_check`).
         true_surfaces: the cloud and depth maps are the scene's true surfaces (the ground-truth
             oracle, `gt-depth`), not an estimate of them; a detector may then trust
             millimetres an estimate does not have (the antipodal detector's thin walls:
@@ -79,9 +67,6 @@ class SceneEstimate:
         workspace: Workspace,
         hand: HandGeometry,
         rgb: np.ndarray | None = None,
-        obstacles: Callable[[], PointCloud] | None = None,
-        alternatives: Mapping[str, Callable[[], PointCloud]] | None = None,
-        density: Callable[[np.ndarray], np.ndarray] | None = None,
         true_surfaces: bool = False,
     ) -> None:
         self.cam2world_cv = np.asarray(cam2world_cv, dtype=float)
@@ -94,15 +79,10 @@ class SceneEstimate:
         self._depth_cache: dict[int, dict[int, np.ndarray]] = {}
         self._cloud_factory = cloud
         self._cloud: PointCloud | None = None
-        self._obstacles_factory = obstacles
-        self._obstacles: PointCloud | None = None
-        self._alternative_factories = dict(alternatives or {})
-        self._alternatives: dict[str, PointCloud] = {}
-        self._density = density
         self.true_surfaces = bool(true_surfaces)
         """Whether the cloud is the scene's true surfaces (ground truth), not an estimate."""
         self.cloud_seconds = 0.0
-        """Seconds spent building the cloud and the obstacle cloud (0 while nobody asked)."""
+        """Seconds spent building the cloud (0 while nobody asked)."""
 
     @property
     def cloud_built(self) -> bool:
@@ -118,71 +98,6 @@ class SceneEstimate:
             self._cloud = self._cloud_factory()
             self.cloud_seconds += time.perf_counter() - start
         return self._cloud
-
-    @property
-    def obstacle_cloud(self) -> PointCloud | None:
-        """Points the hand should keep clear of but never grasp (world frame, metres), or None
-        where the reconstruction gives none; built on first access."""
-        if self._obstacles is None and self._obstacles_factory is not None:
-            start = time.perf_counter()
-            self._obstacles = self._obstacles_factory()
-            self.cloud_seconds += time.perf_counter() - start
-        return self._obstacles
-
-    @property
-    def has_density(self) -> bool:
-        """Whether the reconstruction gives its optical density at any point (`density`)."""
-        return self._density is not None
-
-    def density(self, points: np.ndarray) -> np.ndarray:
-        """(N,) optical density per metre of the reconstruction at (N, 3) world points
-        (metres); ValueError where the reconstruction gives none (`has_density`)."""
-        if self._density is None:
-            raise ValueError(
-                "this scene's reconstruction gives no density (a depth sensor or a point "
-                "cloud): only a field, such as the NeRF, does"
-            )
-        points = np.asarray(points, dtype=float).reshape(-1, 3)
-        return np.asarray(self._density(points), dtype=float).reshape(len(points))
-
-    @property
-    def alternative_names(self) -> tuple[str, ...]:
-        """The names of the other readings of this reconstruction (`alternative`), in order."""
-        return tuple(self._alternative_factories)
-
-    def alternative(self, name: str) -> SceneEstimate:
-        """This scene with the cloud of the reading `name` (one of `alternative_names`) in place
-        of its own: the same cameras, depth maps, workspace, hand, obstacle points and density.
-        The seconds its cloud takes to build count in this scene's `cloud_seconds`."""
-        if name not in self._alternative_factories:
-            known = ", ".join(self.alternative_names) or "none"
-            raise KeyError(f"this scene has no reading {name!r} (it has: {known})")
-
-        def cloud() -> PointCloud:
-            if name not in self._alternatives:
-                start = time.perf_counter()
-                self._alternatives[name] = self._alternative_factories[name]()
-                self.cloud_seconds += time.perf_counter() - start
-            return self._alternatives[name]
-
-        def obstacles() -> PointCloud:
-            obstacle_cloud = self.obstacle_cloud
-            assert obstacle_cloud is not None
-            return obstacle_cloud
-
-        return SceneEstimate(
-            cam2world_cv=self.cam2world_cv,
-            intrinsic_cv=self.intrinsic_cv,
-            image_size=self.image_size,
-            depth_maps=self.depth_maps,
-            cloud=cloud,
-            workspace=self.workspace,
-            hand=self.hand,
-            rgb=self.rgb,
-            obstacles=None if self._obstacles_factory is None else obstacles,
-            density=self._density,
-            true_surfaces=self.true_surfaces,
-        )
 
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
         """{view index: z-depth map (m)} at pixels (stride * i, stride * j); cached per stride."""

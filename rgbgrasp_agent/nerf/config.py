@@ -36,10 +36,9 @@ class SamplerConfig:
     proposal_fields: tuple[ProposalFieldConfig, ...] = (ProposalFieldConfig(),)
     """One config per proposal stage."""
     num_nerf_samples: int = 16
-    """Samples per ray for the fine field after the proposal stages. With 32 proposal samples,
-    measured on the env's approach views (4 scenes, 300 steps, 2 threads): 6.8 mm mean depth
-    RMSE in 25 s, against 8.3 mm in 33 s with 48 + 24 and 7.7 mm in 20 s with 24 + 12; the
-    box is mostly empty and the scene's surfaces are few, so fewer samples lose little."""
+    """Samples per ray for the fine field after the proposal stages: the box is mostly empty and
+    the scene's surfaces are few, so few samples lose little (`benchmarks/nerf_speed.py`
+    measures the cost per step)."""
     proposal_anneal_steps: int = 100
     """Steps over which the exponent on the proposal weights ramps from 0.2 to 1 (early on the
     proposals are flattened so the fine field sees the whole ray)."""
@@ -67,13 +66,13 @@ class LossConfig:
     """Weight of the depth rank loss (0 disables it and the prior is never called)."""
     rank_margin_m: float = 0.0
     """Margin epsilon of the rank loss in metres of z-depth. A positive margin also penalises
-    correctly ordered pairs closer than it; with the shipped prior 0 measured best."""
+    correctly ordered pairs closer than it; 0 with the shipped prior."""
     rank_min_prior_gap: float = 0.1
     """Pairs whose normalised prior depths (per view, 2nd-98th percentile mapped to [0, 1])
     differ by less than this are ties and skipped. Only pairs the prior clearly separates are
-    kept: there its order is right 98% of the time, and their true gaps (~2 cm and more) are
-    far above the rendered depth's sampling noise, which would otherwise break ties at
-    random."""
+    kept: there its order is mostly right, and their true gaps are far above the rendered
+    depth's sampling noise, which would otherwise break ties at random
+    (`benchmarks/results/prior_pair_order.md` measures the prior's order)."""
     rank_start_step: int = 0
     """First step at which the rank loss counts."""
     rank_warmup_steps: int = 50
@@ -92,12 +91,16 @@ class LossConfig:
 class TrainerConfig:
     """Optimisation."""
 
-    settings_before_they_existed: ClassVar[dict[str, Any]] = {
+    settings_removed: ClassVar[dict[str, Any]] = {
+        "change_focus_fraction": 0.0,
+        "change_threshold": 0.15,
+        "change_stride": 4,
         "off_table_focus_fraction": 0.0,
         "off_table_color_threshold": 0.02,
     }
-    """Settings added since fits were first cached, at the values that do what the code did
-    before (`fit_cache.config_key_text` leaves them out of a fit's key there)."""
+    """Settings removed from the library after commit 96f0e41, at the value the code now always
+    behaves as (`rgbgrasp_task.config_record`): a run recorded with them there is no different.
+    `benchmarks/studies/README.md` says where each went."""
 
     steps: int = 300
     """Steps of one ``fit`` (an online trainer takes as many as asked between views)."""
@@ -120,34 +123,6 @@ class TrainerConfig:
     """``auto``: CUDA when present, else CPU."""
     num_threads: int | None = None
     """torch threads during training (None: leave torch's setting)."""
-    change_focus_fraction: float = 0.0
-    """Warm start only (``fit(init=...)``): this fraction of each batch's random rays is drawn
-    from the pixels where the initial model's colour disagrees with the new views, i.e. where
-    the scene changed. Off by default, an experiment that did not pay: with uniform rays a
-    100-step warm start kept a lifted object as a ghost that grasps closed on; with 0.5 no ghost
-    was left at 7 such failures replayed, but over 15 clutter rounds paired with uniform ones
-    the later grasps closed on nothing as often (25% against 18% for `rgbgrasp`) and the first
-    warm attempt's depth RMSE rose by 1-10% (`rgbgrasp`) and 20-60% (`instant-ngp`)."""
-    off_table_focus_fraction: float = 0.0
-    """This fraction of each batch's random rays is drawn from the pixels that show something
-    above the table top (`Box.ground_z`): where a pixel's colour disagrees with what the other
-    views show at the point its ray would meet the table (plane parallax, no depth needed),
-    the ray ends on material above it. Objects fill 7-9 % of the box pixels of the env's
-    scenes; uniform rays spend the rest on the known table. 0 (the default): uniform rays; no
-    effect without a ground plane. Measured at 0.5 (`reconstruction_off_table.md`, 12 scenes):
-    the objects' points within 5 mm +0.02 (not significant), the depth RMSE +2.1 mm: off."""
-    off_table_color_threshold: float = 0.02
-    """With `off_table_focus_fraction`: the median, over the other views that see the ray's
-    table point, of the pixel's colour distance (0-1 scale, mean over RGB) from the colours
-    around that point there, above which a pixel counts as off the table (then grown by one
-    pixel). Measured on four env scenes (approach, 12 views at 320 x 240): 74-82 % of the
-    pixels it flags show objects (7-9 % of all box pixels do), and it flags 52-84 % of the
-    objects' pixels."""
-    change_threshold: float = 0.15
-    """Mean absolute colour difference (0-1 scale) above which a pixel counts as changed."""
-    change_stride: int = 4
-    """Pixel stride at which the initial model is rendered to find the changed pixels (each
-    rendered pixel stands for its stride x stride cell, grown by one cell)."""
 
 
 @dataclass(frozen=True)
@@ -185,8 +160,7 @@ class NerfConfig:
     """If > 0, everything below the table top (``Box.ground_z``) gets this density (per
     normalised unit) on top of the learned one: the known tabletop as a backstop, so that rays
     need no learned density to become opaque and the field only adds the objects. The presets
-    set 1000 (all three alike): on the synthetic approach arc it cut the depth RMSE after 50
-    steps from 78 mm to 37 mm (benchmarks/nerf_reconstruction.py measures it on the env)."""
+    set 1000 (all three alike); `benchmarks/nerf_reconstruction.py` measures it on the env."""
 
 
 def _presets() -> dict[str, NerfConfig]:
@@ -198,10 +172,8 @@ def _presets() -> dict[str, NerfConfig]:
             )
         ),
         sampler=SamplerConfig(kind="proposal"),
-        # Rank settings by measurement with the shipped prior (env pile seed 0, mixed materials,
-        # approach, 300 steps, 36 s on 2 threads), depth RMSE over workspace pixels: no rank
-        # 14.4 mm; weight 0.05 / prior gap 0.1 / patch 0.15 / margin 0: 8.2 mm; weight 0.2:
-        # 10.9 mm; weight 0.05 with gap 0.03 and patch 0.04: 13.1 mm.
+        # Rank settings chosen by the depth RMSE over workspace pixels with the shipped prior
+        # (`benchmarks/nerf_reconstruction.py`; `benchmarks/results/depth_prior.md`).
         loss=LossConfig(rank_weight=0.05),
         solid_table_density=1000.0,
     )
@@ -211,16 +183,11 @@ def _presets() -> dict[str, NerfConfig]:
     ingp = dataclasses.replace(
         rgbgrasp,
         name="instant-ngp",
-        # The grid culls from step 128 at opacity 0.001 (env pile seed 0, mixed, 300 steps): culling
-        # from step 64 at 0.005 removed surfaces the field had not yet made dense, and the depth
-        # RMSE ended at 268 mm instead of 37 mm. At this threshold the grid in fact culls almost
-        # nothing within 300 steps (occupied share 0.99-1.0 on that scene and on a synthetic one:
-        # the median cell holds a density of 0.3 per unit, 5x the threshold), so this baseline
-        # costs what dense uniform sampling costs (3.5x the rgbgrasp step, nerf_speed.md).
-        # Culling harder from step 128 cost accuracy (same scene, depth RMSE at stride 4, median
-        # estimate): opacity 0.001 12.6 mm; 0.01 256 mm (floaters, 81% occupied); 0.03 260 mm;
-        # 0.1 30 mm (60% occupied).
-        # Three hundred steps are too few for the grid to separate empty space from surfaces.
+        # The grid culls from step 128 at opacity 0.001: culling earlier or harder removed
+        # surfaces the field had not yet made dense. At this threshold the grid culls almost
+        # nothing within 300 steps, so this baseline costs what dense uniform sampling costs
+        # (`benchmarks/results/nerf_speed.md`): three hundred steps are too few for the grid to
+        # separate empty space from surfaces.
         sampler=SamplerConfig(
             kind="occupancy",
             proposal_fields=(),

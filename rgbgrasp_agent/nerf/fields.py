@@ -3,8 +3,8 @@
 A field owns its encoding and small MLPs and works in world coordinates (metres); it maps them to
 the normalised box frame itself. Densities are per unit of the normalised frame (one unit = the
 box's largest edge), which keeps their values in the range NeRF initialisations assume whatever
-the scene's size. MLPs run in float32 on CPUs without native bf16 (bf16 autocast measured 10x
-slower than fp32 on this AVX2 machine) and in bf16 where it pays (CUDA).
+the scene's size. MLPs run in float32 on CPUs without native bf16 (where bf16 autocast is far
+slower than fp32) and in bf16 where it pays (CUDA).
 """
 
 from __future__ import annotations
@@ -105,9 +105,8 @@ class FieldConfig:
     view_dependence: bool = True
     """Feed the view direction (degree-3 spherical harmonics) to the colour MLP."""
     density_bias: float = -4.0
-    """Added to the raw density before the exponential. An empty start (-4; nerfacto uses -1)
-    measured 3x lower depth error after 200 steps on the approach arc: a foggy start grows
-    density in front of the surfaces that later steps cannot clear."""
+    """Added to the raw density before the exponential. An empty start (-4; nerfacto uses -1):
+    a foggy start grows density in front of the surfaces that later steps cannot clear."""
     mlp_dtype: Literal["auto", "float32", "bfloat16"] = "auto"
     """MLP precision; ``auto`` = bf16 on CUDA, float32 on the CPU."""
 
@@ -174,8 +173,7 @@ class NerfField(nn.Module):
         """Density (N,) and colour (N, 3) in [0, 1] at world points x (N, 3), directions d.
 
         `encoded_d` (N, 16), if given, is `encode_directions(d)` computed by the caller (once
-        per ray rather than once per sample: 0.4 ms against 11 ms for a batch of 2048 rays of
-        16 samples, measured on a busy 2-core machine) and `d` is not read.
+        per ray rather than once per sample) and `d` is not read.
         """
         sigma, geo = self._density_and_features(x)
         sh = self.encode_directions(d) if encoded_d is None else encoded_d

@@ -22,7 +22,6 @@ from .renderers import (
     render_crossing_depth,
     render_depth,
     render_median_depth,
-    render_median_or_front_depth,
     render_rgb,
 )
 from .samplers import (
@@ -34,17 +33,15 @@ from .samplers import (
 )
 from .views import Box, camera_rays, intersect_box
 
-DEPTH_ESTIMATES = ("expected", "median", "first-opaque", "median-or-front")
+DEPTH_ESTIMATES = ("expected", "median", "first-opaque")
 """What `NerfModel.render_depth` can report per ray: the expected or the median z-depth of its
-weights, where it first becomes `FIRST_OPAQUE_LEVEL` opaque, or the median unless a sharp front
-lies well before it (`renderers.render_depth`, `render_median_depth`, `render_crossing_depth`,
-`render_median_or_front_depth` with the `FRONT_*` constants)."""
+weights, or where it first becomes `FIRST_OPAQUE_LEVEL` opaque (`renderers.render_depth`,
+`render_median_depth`, `render_crossing_depth`)."""
 
 DEPTH_KEYS = {
     "expected": "depth",
     "median": "median_depth",
     "first-opaque": "first_opaque_depth",
-    "median-or-front": "median_or_front_depth",
 }
 """`NerfModel.render_image`'s key of each of `DEPTH_ESTIMATES`."""
 
@@ -54,19 +51,6 @@ FIRST_OPAQUE_LEVEL = 0.25
 """Opacity at which a ray's "first opaque" depth is read: a specular or transparent surface that
 stops a quarter of the light is a surface for the hand, although the median may lie behind it
 (in a reflection's virtual depth, or on the table under glass)."""
-
-
-FRONT_ONSET_LEVEL = 0.05
-"""Opacity at which a front starts (``median-or-front``)."""
-FRONT_MAX_RISE_M = 0.02
-"""A front rises from `FRONT_ONSET_LEVEL` to `FIRST_OPAQUE_LEVEL` opacity within this depth (m)."""
-FRONT_MIN_GAP_M = 0.01
-"""... and lies more than this before the median (m) for ``median-or-front`` to report it. The
-three were picked on four trained scenes' rays against true depth (pile and packed, diffuse and
-mixed). On one pile's glass objects the median lay over 1 cm behind the surface on 79 % of the
-pixels and this rule on 31 %; on a diffuse pile's objects it put 1.5 % more of the pixels over
-1 cm in front of the surface (first-opaque 10 % more). On the decision benchmark it scored as
-the median overall (`benchmarks/results/findings.md`), so it is not the default."""
 
 
 def proposal_anneal(step: int, anneal_steps: int) -> float:
@@ -182,47 +166,18 @@ class NerfModel(nn.Module):
         weights = compute_weights(sigma, bin_deltas(dirs, bins, self.box))
         if background is None:
             background = self.background(origins, dirs)
-        median = None if training else render_median_depth(weights, bins)
         return {
             "rgb": render_rgb(weights, rgb, background),
             "depth": render_depth(weights, bins),
-            "median_depth": median,
+            "median_depth": None if training else render_median_depth(weights, bins),
             "first_opaque_depth": None
             if training
             else render_crossing_depth(weights, bins, FIRST_OPAQUE_LEVEL, normalize=False),
-            "median_or_front_depth": None
-            if training
-            else render_median_or_front_depth(
-                weights,
-                bins,
-                median,
-                FIRST_OPAQUE_LEVEL,
-                FRONT_ONSET_LEVEL,
-                FRONT_MAX_RISE_M,
-                FRONT_MIN_GAP_M,
-            ),
             "accumulation": render_accumulation(weights),
             "weights": weights,
             "bins": bins,
             "proposal": prop,
         }
-
-    @torch.no_grad()
-    def density_per_m(self, points: np.ndarray, chunk: int = 65536) -> np.ndarray:
-        """(N,) optical density per metre at (N, 3) world points (metres): the field's density,
-        the solid table's below `Box.ground_z` included, converted from the box's normalised
-        unit, so that a ray through a length L of density d loses 1 - exp(-d L) of its light
-        as in rendering. 0 outside the box, where the field is not defined."""
-        x = torch.as_tensor(np.asarray(points, dtype=np.float32).reshape(-1, 3), device=self.device)
-        lo = torch.as_tensor(self.box.lower, dtype=x.dtype, device=x.device)
-        hi = torch.as_tensor(self.box.upper, dtype=x.dtype, device=x.device)
-        inside = ((x >= lo) & (x <= hi)).all(dim=-1)
-        density = torch.zeros(len(x), device=x.device)
-        field_density = self._with_table(self.field.density)
-        idx = inside.nonzero()[:, 0]
-        for c in idx.split(chunk):
-            density[c] = field_density(x[c])
-        return (density / self.box.scale).cpu().numpy().astype(np.float64)
 
     @torch.no_grad()
     def render_image(
@@ -239,8 +194,7 @@ class NerfModel(nn.Module):
         Returns ``rgb`` (h, w, 3) float32 in [0, 1], ``depth`` (h, w) float32 expected z-depth in
         metres (0 where the ray misses the box), ``median_depth`` (h, w) the same for the median
         (`renderers.render_median_depth`), ``first_opaque_depth`` (h, w) where the ray first
-        becomes `FIRST_OPAQUE_LEVEL` opaque, ``median_or_front_depth`` (h, w)
-        (`renderers.render_median_or_front_depth`), and ``accumulation`` (h, w), with
+        becomes `FIRST_OPAQUE_LEVEL` opaque, and ``accumulation`` (h, w), with
         h = ceil(H / stride).
         """
         dev = self.device
@@ -252,7 +206,7 @@ class NerfModel(nn.Module):
         o, dirs = camera_rays(pose, k, uu.reshape(-1), vv.reshape(-1))
         near, far, hit = intersect_box(o, dirs, self.box)
         n = o.shape[0]
-        keys = ("depth", "median_depth", "first_opaque_depth", "median_or_front_depth")
+        keys = ("depth", "median_depth", "first_opaque_depth")
         rgb = torch.zeros(n, 3, device=dev)
         acc = torch.zeros(n, device=dev)
         per_ray = {key: torch.zeros(n, device=dev) for key in keys}
@@ -277,7 +231,7 @@ class NerfModel(nn.Module):
         width: int,
         stride: int = 1,
         min_accumulation: float = DEPTH_MIN_ACCUMULATION,
-        estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "expected",
+        estimate: Literal["expected", "median", "first-opaque"] = "expected",
     ) -> np.ndarray:
         """Z-depth (h, w) float32 in metres from an OpenCV camera, the `estimate` of each ray's
         weights; 0 = invalid (the ray misses the box or its opacity is below

@@ -83,28 +83,3 @@ def render_median_depth(weights: torch.Tensor, bins: torch.Tensor) -> torch.Tens
     ray that splits its weight between the object and the table behind reports one of them, not
     a point in the air between (expected depths there form a skirt around every object)."""
     return render_crossing_depth(weights, bins, 0.5)
-
-
-def render_median_or_front_depth(
-    weights: torch.Tensor,
-    bins: torch.Tensor,
-    median: torch.Tensor,
-    front_level: float,
-    onset_level: float,
-    max_rise_m: float,
-    min_gap_m: float,
-) -> torch.Tensor:
-    """Z-depth (R,): the median, unless the ray first meets a sharp front well before it.
-
-    A front is where the ray's opacity rises from `onset_level` to `front_level` within
-    `max_rise_m` of depth (a surface, not the slow haze of a poorly fitted field); when that
-    front lies more than `min_gap_m` before the median, the ray's weight is split between it and
-    something behind (a glass's front face and the table seen through it, a reflection's virtual
-    depth) and the front's depth is reported. `median` (R,) is the rays' median depth
-    (`render_median_depth`, which the caller has anyway). Depths in metres, as `bins`."""
-    onset = render_crossing_depth(weights, bins, onset_level, normalize=False)
-    front = render_crossing_depth(weights, bins, front_level, normalize=False)
-    sharp = (front - onset) < max_rise_m
-    split = (median - front) > min_gap_m
-    crossed = render_accumulation(weights) >= front_level
-    return torch.where(crossed & sharp & split, front, median)

@@ -90,11 +90,10 @@ class NerfTrainer:
         config: a ``NerfConfig`` or a preset name.
         box: the NeRF's bounding box (``Box.around(workspace)`` for a tabletop workspace).
         prior: the monocular depth prior; needed when the config's rank weight is > 0.
-        init: a model to warm-start from (e.g. the previous reconstruction of the round); it is
-            copied, not changed. Its occupancy grid (if any) starts over as all-occupied, the
-            step-dependent schedules (learning rate, proposal annealing, rank ramp) start at
-            step 0 again, and with ``TrainerConfig.change_focus_fraction`` > 0 part of every
-            batch is drawn from the pixels where it disagrees with the views.
+        init: a model to continue training (e.g. an earlier fit of the same scene); it is
+            copied, not changed. Its occupancy grid (if any) starts over as all-occupied and
+            the step-dependent schedules (learning rate, proposal annealing, rank ramp) start
+            at step 0 again.
     """
 
     def __init__(
@@ -114,14 +113,6 @@ class NerfTrainer:
                 "use 'rgbgrasp-no-rank'"
             )
         tc = self.config.trainer
-        for name in ("change_focus_fraction", "off_table_focus_fraction"):
-            if not 0.0 <= getattr(tc, name) <= 1.0:
-                raise ValueError(f"{name} must lie in [0, 1], got {getattr(tc, name)}")
-        if tc.change_focus_fraction + tc.off_table_focus_fraction > 1.0:
-            raise ValueError(
-                "change_focus_fraction + off_table_focus_fraction must not exceed 1, got "
-                f"{tc.change_focus_fraction} + {tc.off_table_focus_fraction}"
-            )
         self.device = resolve_device(tc.device)
         seed = tc.seed
         if init is not None:
@@ -137,7 +128,6 @@ class NerfTrainer:
         grids = [p for n, p in self.model.named_parameters() if n.endswith("encoding.table")]
         others = [p for n, p in self.model.named_parameters() if not n.endswith("encoding.table")]
         # fused: one pass over the multi-million-entry tables instead of one per Adam operation
-        # (measured 4 ms against 17 ms per step on 2 threads; it was 17% of a step)
         self.optimizer = torch.optim.Adam(
             [{"params": grids, "eps": 1e-15}, {"params": others, "eps": 1e-15}],
             lr=tc.lr,
@@ -154,9 +144,6 @@ class NerfTrainer:
             0, 3, dtype=torch.long, device=self.device
         )  # (M, 3) v,row,col
         self._ground_pixels = torch.zeros_like(self._box_pixels)  # rays that end on the table
-        self._changed_pixels = torch.zeros_like(self._box_pixels)  # warm start: scene changed
-        self._off_table_pixels = torch.zeros_like(self._box_pixels)  # material above the table
-        self._warm = init is not None
 
     @property
     def num_views(self) -> int:
@@ -193,10 +180,6 @@ class NerfTrainer:
         self._index_box_pixels(self.num_views - views.num_views)
         if self.step == 0:
             self._initialize_background()
-        if self._warm and self.config.trainer.change_focus_fraction > 0:
-            self._index_changed_pixels(self.num_views - views.num_views)
-        if self.config.trainer.off_table_focus_fraction > 0 and self.box.ground_z is not None:
-            self._index_off_table_pixels()
 
     def _index_box_pixels(self, first: int) -> None:
         """Remember the pixels of views first.. whose rays meet the box: the random rays of a batch
@@ -205,7 +188,7 @@ class NerfTrainer:
         patches are centred on the subset whose rays end on the table inside the box
         (`ends_on_ground`): elsewhere the true surface may lie beyond the box, the rendered depth
         cannot follow the prior farther, and the hinge would pull its neighbours nearer instead
-        (measured: the whole scene drifted 5-12 cm towards the cameras)."""
+        (the whole scene drifts towards the cameras)."""
         h, w = self._hw
         vv, uu = torch.meshgrid(
             torch.arange(h, device=self.device), torch.arange(w, device=self.device), indexing="ij"
@@ -220,82 +203,6 @@ class NerfTrainer:
             ground.append(idx[hit & ends_on_ground(o, d, self.box)])
         self._box_pixels = torch.cat([self._box_pixels, *found], 0)
         self._ground_pixels = torch.cat([self._ground_pixels, *ground], 0)
-
-    @torch.no_grad()
-    def _index_off_table_pixels(self) -> None:
-        """Find again, over all views so far, the box pixels that show material above the
-        table (see `off_table_focus_fraction`): each pixel's ray is cut with the table plane,
-        and that point is looked up in every other view in front of which it lies. The colour
-        difference there is the pixel's distance from the range of colours of the 3 x 3 pixels
-        around the point's nearest pixel (per channel, as Birchfield and Tomasi's
-        sampling-insensitive dissimilarity: a table texture finer than a pixel still matches);
-        the pixel counts when the median over those views exceeds `off_table_color_threshold`,
-        and is grown by one pixel. A view added later is compared with the earlier ones and they
-        with it."""
-        tc = self.config.trainer
-        h, w = self._hw
-        channels_first = self._rgb.permute(0, 3, 1, 2)  # (V, 3, H, W)
-        pool = torch.nn.functional.max_pool2d
-        local_max = pool(channels_first, 3, 1, 1).permute(0, 2, 3, 1).reshape(-1, 3)
-        local_min = -pool(-channels_first, 3, 1, 1).permute(0, 2, 3, 1).reshape(-1, 3)
-        world2cam = torch.linalg.inv(self._poses)  # (V, 4, 4)
-        ground = self._ground_pixels  # rays that meet the table inside the box
-        found = [torch.zeros_like(ground[:0])]  # one view alone has nothing to compare with
-        for i in range(self.num_views if self.num_views > 1 else 0):
-            mine = ground[ground[:, 0] == i]
-            _, vv, uu = mine.unbind(-1)
-            o, d = camera_rays(self._poses[i], self._k, uu.float(), vv.float())
-            t = (self.box.ground_z - o[:, 2]) / d[:, 2]
-            on_table = o + t[:, None] * d  # (M, 3) world
-            p = torch.einsum("vij,mj->vmi", world2cam[:, :3, :3], on_table)
-            p = p + world2cam[:, None, :3, 3]  # (V, M, 3) in every view's camera frame
-            z = p[..., 2].clamp_min(1e-6)
-            u = self._k[0, 0] * p[..., 0] / z + self._k[0, 2]
-            v = self._k[1, 1] * p[..., 1] / z + self._k[1, 2]
-            seen = (p[..., 2] > 1e-6) & (u > -0.5) & (u < w - 0.5) & (v > -0.5) & (v < h - 0.5)
-            seen[i] = False  # not compared with itself
-            view = torch.arange(self.num_views, device=self.device)[:, None]
-            row, col = v.round().long().clamp(0, h - 1), u.round().long().clamp(0, w - 1)
-            flat = (view * h + row) * w + col  # (V, M) into the (V * H * W, 3) colour ranges
-            colour = self._rgb[i, vv, uu]  # (M, 3)
-            outside = (colour - local_max[flat]).clamp_min(0) + (
-                local_min[flat] - colour
-            ).clamp_min(0)  # (V, M, 3)
-            difference = torch.where(seen, outside.mean(-1), torch.nan)
-            median = difference.nanmedian(0).values  # NaN where no other view sees it
-            flagged = torch.zeros(h, w, device=self.device)
-            flagged[vv, uu] = (median > tc.off_table_color_threshold).float()
-            grown = pool(flagged[None, None], 3, 1, 1)[0, 0].bool()
-            box = self._box_pixels[self._box_pixels[:, 0] == i]
-            found.append(box[grown[box[:, 1], box[:, 2]]])
-        self._off_table_pixels = torch.cat(found, 0)
-
-    @torch.no_grad()
-    def _index_changed_pixels(self, first: int) -> None:
-        """Remember the box pixels of views first.. where the model's rendered colour differs
-        from the view by more than `change_threshold`: a warm start's initial model shows the
-        previous scene, so these are where objects left or moved (see `change_focus_fraction`)."""
-        tc = self.config.trainer
-        s = tc.change_stride
-        self.model.eval()
-        for i in range(first, self.num_views):
-            mine = self._box_pixels[self._box_pixels[:, 0] == i]
-            cells = mine[(mine[:, 1] % s == 0) & (mine[:, 2] % s == 0)]  # one ray per cell
-            error = torch.empty(len(cells), device=self.device)
-            for c in torch.arange(len(cells), device=self.device).split(16384):
-                _, vv, uu = cells[c].unbind(-1)
-                o, d = camera_rays(self._poses[i], self._k, uu.float(), vv.float())
-                near, far, _ = intersect_box(o, d, self.box)
-                rgb = self.model.render_rays(o, d, near, far)["rgb"]
-                error[c] = (rgb - self._rgb[i, vv, uu]).abs().mean(-1)
-            changed = torch.zeros(
-                (self._hw[0] + s - 1) // s, (self._hw[1] + s - 1) // s, device=self.device
-            )
-            changed[cells[:, 1] // s, cells[:, 2] // s] = (error > tc.change_threshold).float()
-            # grow by one cell: a ghost's rim renders half-transparent, below the threshold
-            changed = torch.nn.functional.max_pool2d(changed[None, None], 3, 1, 1)[0, 0].bool()
-            keep = changed[mine[:, 1] // s, mine[:, 2] // s]
-            self._changed_pixels = torch.cat([self._changed_pixels, mine[keep]], 0)
 
     def _initialize_background(self) -> None:
         """Fit the background texture to the pixels of the views so far (before training)."""
@@ -312,9 +219,8 @@ class NerfTrainer:
         self.model.background.initialize(o, d, self._rgb[view, vv, uu])
 
     def _sample_batch(self) -> dict[str, torch.Tensor]:
-        """Random pixels over all views (on a warm start, part of them from the changed pixels;
-        with `off_table_focus_fraction`, part from the pixels off the table), plus the rank
-        loss's local patches (last in the batch)."""
+        """Random pixels over all views, plus the rank loss's local patches (last in the
+        batch)."""
         tc, lc = self.config.trainer, self.config.loss
         h, w = self._hw
         g, dev = self.generator, self.device
@@ -325,18 +231,8 @@ class NerfTrainer:
             raise RuntimeError(
                 "no pixel of the views sees the NeRF box: do the cameras look at it?"
             )
-        n_change = int(round(tc.change_focus_fraction * n_rand)) if len(self._changed_pixels) else 0
-        n_off = (
-            int(round(tc.off_table_focus_fraction * n_rand)) if len(self._off_table_pixels) else 0
-        )
-        pick = torch.randint(
-            0, len(self._box_pixels), (n_rand - n_change - n_off,), generator=g, device=dev
-        )
+        pick = torch.randint(0, len(self._box_pixels), (n_rand,), generator=g, device=dev)
         pixels = self._box_pixels[pick]
-        for pool, n in ((self._changed_pixels, n_change), (self._off_table_pixels, n_off)):
-            if n:
-                pick = torch.randint(0, len(pool), (n,), generator=g, device=dev)
-                pixels = torch.cat([pixels, pool[pick]], 0)
         view, vv, uu = pixels.unbind(-1)
         if use_rank:
             size = max(2, int(round(lc.rank_patch_fraction * h)))
@@ -507,7 +403,8 @@ def fit(
             pair) and the box is ``Box.around(workspace, config.box_margin_m,
             config.box_below_m)``.
         steps: overrides ``config.trainer.steps``.
-        init: warm start from this model (copied), e.g. the round's previous reconstruction.
+        init: continue training this model (copied, not changed) instead of a new one: its
+            schedules start at step 0 again (see `NerfTrainer`).
     """
     cfg = preset(config) if isinstance(config, str) else config
     if box is None:

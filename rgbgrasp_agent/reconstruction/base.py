@@ -8,13 +8,7 @@ observation's cameras (for depth-based detectors and the depth RMSE metric) and 
 point cloud for cloud-based detectors, cleaned by `rgbgrasp_task.point_cloud.clean_point_cloud`
 like every other method's. A reconstruction that could not be made (views without texture, say)
 carries a non-empty `failure_reason`, which the agent answers with "no grasp" and that reason
-(`rgbgrasp_agent.reconstruction.nerf.NoReconstruction`). A reconstruction may also offer
-`obstacle_points(workspace) -> (K, 3)`: material it is unsure of that may lie in front of its
-cloud's surfaces, which the agent passes on as `SceneEstimate.obstacle_cloud` for the detector
-to keep the hand clear of (`NerfReconstruction.obstacle_points`), and
-`alternative_clouds(workspace) -> {name: () -> (N, 3)}`: other readings of the same
-reconstruction, which the agent passes on as `SceneEstimate.alternative(name)` for a detector
-that keeps the grasps they agree on (`NerfReconstruction.alternative_clouds`).
+(`rgbgrasp_agent.reconstruction.nerf.NoReconstruction`).
 """
 
 from __future__ import annotations

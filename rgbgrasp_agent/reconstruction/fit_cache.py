@@ -1,17 +1,16 @@
 """A directory of fitted NeRFs, keyed by everything the fit is made of.
 
 A study that changes only what is made of a reconstruction (the detector, the depth read off the
-field, obstacle points) does not need to train again: `NerfReconstructor(fit_cache=DIR)` stores
-each fit it trains in DIR and loads it, instead of training, when the same fit is asked for
-again. The key is a SHA-256 digest of the views (rgb, poses, intrinsics), the `NerfConfig` and
-the workspace (a setting added since at what the code did before it left out, so older fits
-keep their keys: `config_key_text`), the steps, the prior's depth on the first view, and
-torch's version. It does not include the CPU or the thread count: the same inputs give
-slightly different models on different CPUs, and the cache returns whichever was trained first.
-(With the fused MLP kernel, `NerfConfig.mlp_backend`, the 12 env scenes of
-`reconstruction_speed` gave the same model at one and two threads; with PyTorch's layers 8 of
-12 differed.) A model is some 15 MB (its hash
-tables).
+field) does not need to train again: `NerfReconstructor(fit_cache=DIR)` stores each fit it
+trains in DIR and loads it, instead of training, when the same fit is asked for again. The key
+is a SHA-256 digest of the views (rgb, poses, intrinsics), the `NerfConfig` and the workspace (a
+setting added since at what the code did before it left out, so older fits keep their keys:
+`config_key_text`), the steps, the prior's depth on the first view, and torch's version. A
+setting removed from a config (`settings_removed`) changes its text, so fits cached before the
+removal are trained again: caches are local, never committed. The key does not include the CPU
+or the thread count: the same inputs can give slightly different models on different CPUs
+(`NerfConfig.mlp_backend`), and the cache returns whichever was trained first. A model is some
+megabytes (its hash tables).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -70,34 +70,12 @@ class NerfReconstruction:
     """Rays less opaque than this give no point (floaters and empty space)."""
     config: PointCloudConfig = field(default_factory=PointCloudConfig)
     """Voxel, outlier and cap settings of the cloud."""
-    depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median"
+    depth_estimate: Literal["expected", "median", "first-opaque"] = "median"
     """Which depth of each ray's weights the cloud and `depth_maps` are made of
     (`NerfModel.render_depth`)."""
-    obstacle_gap_m: float | None = None
-    """None: `obstacle_points` is empty. Otherwise, at the cloud's pixels, a ray that became
-    `FIRST_OPAQUE_LEVEL` opaque more than this in front of the cloud's depth there (or that
-    gave the cloud no point at all) marks material where it first did: a reflection's or a
-    pane's front surface, an object's edge in front of the table behind it."""
-    front_over_table_m: float | None = None
-    """None: off. Otherwise a ray whose depth (`depth_estimate`) lies within this height of the
-    table top (`Box.ground_z`), but that became `FIRST_OPAQUE_LEVEL` opaque more than
-    `FRONT_MIN_GAP_M` in front of it, reports that front (`front_over_table`): glass or a
-    bowl's floor over the table, which the median sees through. Rays that end on an object
-    keep their depth, so diffuse objects' edges do not grow."""
-    front_min_region_px: int = 1
-    """With `front_over_table_m`, the front is read only in regions of at least this many
-    such rays (8-connected, in the strided map of one view): glass shows as a patch, a lone
-    ray's front is as likely a floater over the bare table. 1 reads every one."""
     reused: bool = False
     """Whether the fit was loaded from a `FitCache` instead of trained (its time then is not
-    a reconstruction time); with `other_fits`, whether all of them were."""
-    other_fits: tuple[NerfReconstruction, ...] = ()
-    """Fits of the same views with other trainer seeds (`NerfReconstructor(consensus_seeds=
-    ...)`): their clouds are obstacle points of this one, so the hand clears every surface any
-    fit shows and grasps only what this one shows."""
-    agreement_readouts: tuple[str, ...] = ()
-    """Other depths per ray (`nerf.model.DEPTH_ESTIMATES`) whose clouds a detector may ask to
-    agree with this one's (`alternative_clouds`, `grasping.agreement.AgreeingDetector`)."""
+    a reconstruction time)."""
     _renders: dict[int, list[dict[str, np.ndarray]]] = field(
         default_factory=dict, init=False, repr=False
     )
@@ -109,10 +87,9 @@ class NerfReconstruction:
 
     def cloud_renders(self) -> list[dict[str, np.ndarray]]:
         """`NerfModel.render_image` of every training view at `cloud_stride` (pixels
-        (stride * i, stride * j)), rendered once for the cloud, the obstacle points and studies
-        of the depth each readout gives (`benchmarks.studies.nerf_depth_by_material`): per
-        view a dict of (h, w) maps, `nerf.model.DEPTH_KEYS` depths (z, metres) and
-        `accumulation`."""
+        (stride * i, stride * j)), rendered once for the cloud and for studies of the depth
+        each readout gives (`benchmarks.studies.nerf_depth_by_material`): per view a dict of
+        (h, w) maps, `nerf.model.DEPTH_KEYS` depths (z, metres) and `accumulation`."""
         stride = self.cloud_stride
         if stride not in self._renders:
             self._renders[stride] = [
@@ -121,33 +98,15 @@ class NerfReconstruction:
             ]
         return self._renders[stride]
 
-    def _read_depth(
-        self, render: dict[str, np.ndarray], pose: np.ndarray, stride: int, min_accumulation: float
-    ) -> np.ndarray:
-        """Z-depth (h, w) float32 of one view's render at `stride`: the `depth_estimate`, the
-        front over the table where `front_over_table_m` asks for it, 0 where the ray is less
-        opaque than `min_accumulation`."""
+    def cloud_depth(self, render: dict[str, np.ndarray], pose: np.ndarray) -> np.ndarray:
+        """The cloud's z-depth (h, w) float32 of one view's render (`cloud_renders`) seen from
+        `pose` (its cam2world_cv): the `depth_estimate`, 0 where the ray is less opaque than
+        `min_accumulation` and so gives no point."""
         from rgbgrasp_agent.nerf.model import DEPTH_KEYS
 
         depth = render[DEPTH_KEYS[self.depth_estimate]]
-        ground_z = self.model.box.ground_z
-        if self.front_over_table_m is not None and ground_z is not None:
-            depth = front_over_table(
-                depth,
-                render["first_opaque_depth"],
-                render["accumulation"],
-                pose,
-                self.intrinsic_cv,
-                stride,
-                ground_z + self.front_over_table_m,
-                self.front_min_region_px,
-            )
-        return np.where(render["accumulation"] >= min_accumulation, depth, 0.0).astype(np.float32)
-
-    def cloud_depth(self, render: dict[str, np.ndarray], pose: np.ndarray) -> np.ndarray:
-        """The cloud's z-depth (h, w) float32 of one view's render (`cloud_renders`) seen from
-        `pose` (its cam2world_cv), 0 where it gives no point."""
-        return self._read_depth(render, pose, self.cloud_stride, self.min_accumulation)
+        keep = render["accumulation"] >= self.min_accumulation
+        return np.where(keep, depth, 0.0).astype(np.float32)
 
     def surface_points(self) -> np.ndarray:
         """(N, 3) world points of the depth rendered at every `cloud_stride`-th pixel of the
@@ -158,38 +117,6 @@ class NerfReconstruction:
         ]
         return np.concatenate(points) if points else np.zeros((0, 3))
 
-    def obstacle_points(self, workspace: WorkspaceLike) -> np.ndarray:
-        """(K, 3) world points, metres, of material that may lie in front of the cloud's
-        surfaces (see `obstacle_gap_m`), cleaned like the cloud, and the clouds of the
-        `other_fits`; empty when there are neither. A detector keeps the hand clear of them and
-        grasps none of them."""
-        others = [fit.point_cloud(workspace) for fit in self.other_fits]
-        return np.concatenate([self._front_points(workspace), *others])
-
-    def _front_points(self, workspace: WorkspaceLike) -> np.ndarray:
-        """The obstacle points of this fit's own rays (`obstacle_gap_m`), cleaned."""
-        from rgbgrasp_agent.nerf.model import FIRST_OPAQUE_LEVEL
-
-        if self.obstacle_gap_m is None:
-            return np.zeros((0, 3))
-        points = []
-        for pose, render in zip(self.cam2world_cv, self.cloud_renders(), strict=True):
-            surface = self.cloud_depth(render, pose)
-            front = render["first_opaque_depth"]
-            nearer = (render["accumulation"] >= FIRST_OPAQUE_LEVEL) & (
-                (surface == 0.0) | (front < surface - self.obstacle_gap_m)
-            )
-            depth = np.where(nearer, front, 0.0).astype(np.float32)
-            points.append(backproject(depth, pose, self.intrinsic_cv, self.cloud_stride))
-        raw = np.concatenate(points) if points else np.zeros((0, 3))
-        return clean_point_cloud(raw, workspace, self.config)
-
-    def density_per_m(self, points: np.ndarray) -> np.ndarray:
-        """(N,) optical density per metre of this fit at (N, 3) world points, metres
-        (`NerfModel.density_per_m`): what a detector checks the hand's sweep against
-        (`SceneEstimate.density`)."""
-        return self.model.density_per_m(points)
-
     def point_cloud(self, workspace: WorkspaceLike) -> np.ndarray:
         cloud = clean_point_cloud(self.surface_points(), workspace, self.config)
         # Rounded to float32 as the clouds of the logged benchmark rounds were, so that the
@@ -197,44 +124,13 @@ class NerfReconstruction:
         return cloud.astype(np.float32).astype(np.float64)
 
     def readout(self, depth_estimate: str) -> NerfReconstruction:
-        """This fit read with another depth per ray (`depth_estimate`) and nothing else: no
-        front over the table, obstacle points or other fits. It shares this one's renders, so
-        a second reading costs no rendering."""
-        other = replace(
-            self,
-            depth_estimate=depth_estimate,
-            front_over_table_m=None,
-            obstacle_gap_m=None,
-            other_fits=(),
-            agreement_readouts=(),
-        )
+        """This fit read with another depth per ray (`depth_estimate`). It shares this one's
+        renders, so a second reading costs no rendering."""
+        other = replace(self, depth_estimate=depth_estimate)
         other._renders = self._renders
         return other
 
-    def alternative_clouds(self, workspace: WorkspaceLike) -> dict[str, Callable[[], np.ndarray]]:
-        """`{readout: () -> (N, 3) cleaned world cloud, metres}` of the `agreement_readouts`,
-        each built when called (`SceneEstimate(alternatives=...)`)."""
-        return {
-            name: lambda name=name: self.readout(name).point_cloud(workspace)
-            for name in self.agreement_readouts
-        }
-
     def depth_maps(self, stride: int = 1) -> dict[int, np.ndarray]:
-        if self.front_over_table_m is not None:
-            from rgbgrasp_agent.nerf.model import DEPTH_MIN_ACCUMULATION
-
-            # the opacity floor of `NerfModel.render_depth`, so the rule alone differs
-            return {
-                i: self._read_depth(
-                    self.model.render_image(
-                        pose, self.intrinsic_cv, self.height, self.width, stride
-                    ),
-                    pose,
-                    stride,
-                    DEPTH_MIN_ACCUMULATION,
-                )
-                for i, pose in enumerate(self.cam2world_cv)
-            }
         return {
             i: self.model.render_depth(
                 pose,
@@ -248,54 +144,10 @@ class NerfReconstruction:
         }
 
 
-def front_over_table(
-    depth: np.ndarray,
-    front: np.ndarray,
-    accumulation: np.ndarray,
-    cam2world_cv: np.ndarray,
-    intrinsic_cv: np.ndarray,
-    stride: int,
-    below_z: float,
-    min_region_px: int = 1,
-) -> np.ndarray:
-    """Z-depth (h, w) of one view: `front` (the first `FIRST_OPAQUE_LEVEL` crossing) where
-    `depth` puts the ray's point lower than `below_z` (world z, metres) while the ray crossed
-    that opacity more than `FRONT_MIN_GAP_M` in front of it, in 8-connected regions of at least
-    `min_region_px` such rays; `depth` elsewhere. Maps in metres at pixels (stride * i,
-    stride * j) of the OpenCV camera `cam2world_cv`, `intrinsic_cv`."""
-    from rgbgrasp_agent.nerf.model import FIRST_OPAQUE_LEVEL, FRONT_MIN_GAP_M
-
-    h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64) * stride
-    k, pose = np.asarray(intrinsic_cv), np.asarray(cam2world_cv)
-    # world z of the point at z-depth d on each pixel's ray: pose_z + d * rise
-    rise = pose[2, 0] * (u - k[0, 2]) / k[0, 0] + pose[2, 1] * (v - k[1, 2]) / k[1, 1] + pose[2, 2]
-    low = pose[2, 3] + depth * rise < below_z
-    crossed = (accumulation >= FIRST_OPAQUE_LEVEL) & (front > 0)
-    use_front = low & crossed & (front < depth - FRONT_MIN_GAP_M)
-    if min_region_px > 1 and use_front.any():
-        from scipy import ndimage
-
-        regions, _ = ndimage.label(use_front, structure=np.ones((3, 3), bool))
-        sizes = np.bincount(regions.ravel())
-        use_front &= sizes[regions] >= min_region_px
-    return np.where(use_front, front, depth).astype(np.float32)
-
-
-READOUT_OPTIONS = (
-    "cloud_stride",
-    "config_cloud",
-    "depth_estimate",
-    "obstacle_gap_m",
-    "consensus_seeds",
-    "front_over_table_m",
-    "front_min_region_px",
-    "agreement_readouts",
-    "fit_cache",
-)
-"""`NerfReconstructor` arguments that change what is made of a fit (its cloud, its depth, its
-obstacle points) or where it is kept, not the fit: reconstructors that differ only in them
-load each other's fits from a shared `fit_cache`. Every other argument shapes the fit."""
+READOUT_OPTIONS = ("cloud_stride", "config_cloud", "depth_estimate", "fit_cache")
+"""`NerfReconstructor` arguments that change what is made of a fit (its cloud, its depth) or
+where it is kept, not the fit: reconstructors that differ only in them load each other's fits
+from a shared `fit_cache`. Every other argument shapes the fit."""
 
 
 MIN_VIEW_CONTRAST = 8.0
@@ -335,7 +187,7 @@ class NoReconstruction:
 
 
 class NerfReconstructor:
-    """Fits a NeRF per observation (`rgbgrasp_agent.nerf.fit`).
+    """Fits a NeRF per observation (`rgbgrasp_agent.nerf.fit`), from scratch as the paper does.
 
     Args:
         config: a `rgbgrasp_agent.nerf.NerfConfig` or a preset name: "rgbgrasp" (proposal
@@ -348,47 +200,13 @@ class NerfReconstructor:
         cloud_stride: pixel stride of the depth rendered for the point cloud.
         config_cloud: voxel, outlier and cap settings of the cloud.
         depth_estimate: the depth of each ray, "expected" or "median" (of its weights), or
-            "first-opaque" (where it first becomes `nerf.model.FIRST_OPAQUE_LEVEL` opaque), or
-            "median-or-front" (the median, unless a sharp front lies well before it:
-            `nerf.renderers.render_median_or_front_depth`). The
+            "first-opaque" (where it first becomes `nerf.model.FIRST_OPAQUE_LEVEL` opaque). The
             median is the default: expected depths at silhouettes lie in the air between an
             object and the table (a skirt that widens every object), and grasps placed on the
-            skirt close on nothing. Top-3 grasps executed on 10 pile scenes' first
-            observations: 25 of 30 succeeded from median clouds, 20 of 30 from expected ones.
-        warm_start_steps: None trains every observation from scratch (the paper). An int
-            warm-starts each observation after the first of a round from the previous
-            reconstruction and trains it this many steps: within a round the scene changes only
-            where an object was lifted. Beware: a lifted object can survive 100 steps as a
-            ghost that grasps close on (`TrainerConfig.change_focus_fraction` has what was
-            tried), which is why the clutter benchmark trains from scratch. `reset()` (called
-            by `GraspingAgent.reset` at the start of a round) forgets the previous
-            reconstruction; `benchmarks/studies/nerf_warm_start.py` measures it against
-            from-scratch.
-        obstacle_gap_m: None (the default) gives no obstacle points; a gap in metres makes
-            `NerfReconstruction.obstacle_points` mark material where rays became opaque more
-            than that in front of the cloud's depth, for the detector's clearance checks only.
-        front_over_table_m: None (the default) reads each ray's `depth_estimate`; a height
-            in metres reads the ray's first opaque crossing instead where that estimate lies
-            within this height of the table top and the crossing well in front of it
-            (`NerfReconstruction.front_over_table_m`): transparent and specular objects over the
-            table, which the median sees through to the table behind.
-        front_min_region_px: with `front_over_table_m`, read the front only in 8-connected
-            regions of at least this many such rays of a view's strided map (1: all of them).
-            At 4, on the decision benchmark's states (`nerf_depth_by_material.md`), it halved
-            the fronts read over the bare table and kept half the gain on glass; the decisions
-            did not follow (-0.02 over two draws), so it stays off.
-        consensus_seeds: trainer seeds of further fits of each observation (none by
-            default); their clouds become the reconstruction's obstacle points
-            (`NerfReconstruction.other_fits`): a grasp then has to clear every fit's surfaces,
-            against how much one fit's grasp depends on that fit. Each seed costs one more fit.
-        agreement_readouts: other depths per ray (`nerf.model.DEPTH_ESTIMATES`, none by
-            default) whose clouds the scene estimate carries as other readings
-            (`SceneEstimate.alternative`), for a detector that keeps the grasps they agree on
-            (`make_detector("agreeing")`); they cost a cloud each, no rendering.
+            skirt close on nothing.
         fit_cache: a directory of fitted models (`fit_cache.FitCache`): a fit it holds for
             the same views, config, steps and prior is loaded instead of trained, and each fit
-            trained is stored there. For studies that change only what is made of a fit; not
-            with `warm_start_steps`.
+            trained is stored there. For studies that change only what is made of a fit.
         **config_overrides: fields of the `NerfConfig` by dotted key (`trainer.steps=200`,
             `loss.rank_weight=0.05`), applied to the preset.
     """
@@ -397,6 +215,17 @@ class NerfReconstructor:
     record_excludes = ("fit_cache",)
     """Where fits are kept is no part of what a decision is made of
     (`rgbgrasp_task.config_record`)."""
+    settings_removed: ClassVar[dict[str, Any]] = {
+        "warm_start_steps": None,
+        "obstacle_gap_m": None,
+        "front_over_table_m": None,
+        "front_min_region_px": 1,
+        "consensus_seeds": (),
+        "agreement_readouts": (),
+    }
+    """Options removed from the library after commit 96f0e41, at the value the code now always
+    behaves as (`rgbgrasp_task.config_record`): a run recorded with them there is no different;
+    `benchmarks/studies/README.md` says where each went."""
 
     def __init__(
         self,
@@ -406,13 +235,7 @@ class NerfReconstructor:
         steps: int | None = None,
         cloud_stride: int = 4,
         config_cloud: PointCloudConfig | None = None,
-        warm_start_steps: int | None = None,
-        depth_estimate: Literal["expected", "median", "first-opaque", "median-or-front"] = "median",
-        obstacle_gap_m: float | None = None,
-        front_over_table_m: float | None = None,
-        front_min_region_px: int = 1,
-        consensus_seeds: tuple[int, ...] | list[int] = (),
-        agreement_readouts: tuple[str, ...] | list[str] = (),
+        depth_estimate: Literal["expected", "median", "first-opaque"] = "median",
         fit_cache: str | Path | None = None,
         **config_overrides: Any,
     ) -> None:
@@ -422,6 +245,16 @@ class NerfReconstructor:
 
         if workspace is None:
             raise ValueError("NerfReconstructor needs the workspace its NeRF box is built around")
+        removed = sorted(set(config_overrides) & set(self.settings_removed))
+        if removed:
+            raise TypeError(
+                f"unknown option {', '.join(removed)} of NerfReconstructor: removed from the "
+                "library after commit 96f0e41 (benchmarks/studies/README.md)"
+            )
+        if depth_estimate not in DEPTH_ESTIMATES:  # now, not after the training
+            raise ValueError(
+                f"depth_estimate must be one of {DEPTH_ESTIMATES}, got {depth_estimate!r}"
+            )
         warm_kernels()  # a first build is no part of the first decision's reconstruct_s
         nerf_config = preset(config) if isinstance(config, str) else config
         # Dotted keys reach nested settings: NerfReconstructor(..., **{"trainer.steps": 200}).
@@ -433,120 +266,57 @@ class NerfReconstructor:
         self.steps = steps
         self.cloud_stride = cloud_stride
         self.config_cloud = config_cloud or PointCloudConfig()
-        if warm_start_steps is not None and warm_start_steps < 1:
-            raise ValueError(f"warm_start_steps must be None or >= 1, got {warm_start_steps}")
-        self.warm_start_steps = warm_start_steps
-        if depth_estimate not in DEPTH_ESTIMATES:  # now, not after the training
-            raise ValueError(
-                f"depth_estimate must be one of {DEPTH_ESTIMATES}, got {depth_estimate!r}"
-            )
         self.depth_estimate = depth_estimate
-        if isinstance(agreement_readouts, str):
-            agreement_readouts = (agreement_readouts,)
-        for name in agreement_readouts:
-            if name not in DEPTH_ESTIMATES or name == depth_estimate:
-                raise ValueError(
-                    f"agreement_readouts must name depths of {DEPTH_ESTIMATES} other than "
-                    f"depth_estimate {depth_estimate!r}, got {list(agreement_readouts)}"
-                )
-        if len(set(agreement_readouts)) < len(agreement_readouts):
-            raise ValueError(f"agreement_readouts repeats a name: {list(agreement_readouts)}")
-        self.agreement_readouts = tuple(agreement_readouts)
-        if obstacle_gap_m is not None and not obstacle_gap_m >= 0.0:
-            raise ValueError(f"obstacle_gap_m must be None or >= 0 metres, got {obstacle_gap_m}")
-        self.obstacle_gap_m = obstacle_gap_m
-        if front_over_table_m is not None and not front_over_table_m >= 0.0:
-            raise ValueError(
-                f"front_over_table_m must be None or >= 0 metres, got {front_over_table_m}"
-            )
-        self.front_over_table_m = front_over_table_m
-        if not (isinstance(front_min_region_px, int) and front_min_region_px >= 1):
-            raise ValueError(f"front_min_region_px must be an int >= 1, got {front_min_region_px}")
-        self.front_min_region_px = front_min_region_px
-        if fit_cache is not None and warm_start_steps is not None:
-            raise ValueError(
-                "fit_cache stores fits from scratch; it cannot be combined with warm_start_steps"
-            )
         self.fit_cache = None if fit_cache is None else FitCache(fit_cache)
-        self.consensus_seeds = tuple(int(seed) for seed in consensus_seeds)
-        if self.nerf_config.trainer.seed in self.consensus_seeds or len(
-            set(self.consensus_seeds)
-        ) < len(self.consensus_seeds):
-            raise ValueError(
-                f"consensus_seeds {list(consensus_seeds)} must differ from each other and from "
-                f"the trainer's seed {self.nerf_config.trainer.seed}"
-            )
-        if self.consensus_seeds and warm_start_steps is not None:
-            raise ValueError("consensus_seeds fits from scratch; not with warm_start_steps")
-        self._previous: Any = None
-
-    def reset(self) -> None:
-        """Start a new round: the next observation is reconstructed from scratch."""
-        self._previous = None
-
-    def continue_from(self, reconstruction: NerfReconstruction) -> None:
-        """Warm-start the next observation from `reconstruction` (needs `warm_start_steps`)."""
-        if self.warm_start_steps is None:
-            raise ValueError("continue_from needs a reconstructor built with warm_start_steps")
-        self._previous = reconstruction.model
 
     def reconstruct(self, obs: Mapping[str, np.ndarray]) -> NerfReconstruction | NoReconstruction:
         from rgbgrasp_agent.nerf import Views, fit
 
         poses, k, h, w = check_views(obs)
-        if featureless_views(np.asarray(obs["rgb"])):
+        rgb = np.asarray(obs["rgb"])
+        if featureless_views(rgb):
             # A NeRF fitted to views without texture explains nothing: it puts density anywhere
             # (phantom surfaces that a detector then grasps on), so it is not trained at all.
             return NoReconstruction(poses.copy(), k.copy(), (h, w), "featureless_views")
-        warm = self.warm_start_steps is not None and self._previous is not None
-        rgb = np.asarray(obs["rgb"])
 
-        def fitted(config: Any) -> tuple[Any, bool]:
-            """A model of `config` on these views, and whether the fit cache held it."""
-
-            def train() -> Any:
-                return fit(
-                    Views(rgb, poses, k),
-                    self.prior,
-                    config,
-                    workspace=self.bounds,
-                    steps=self.warm_start_steps if warm else self.steps,
-                    init=self._previous if warm else None,
-                )
-
-            if self.fit_cache is None:
-                return train(), False
-            key = fit_key(rgb, poses, k, (config, self.bounds), self.steps, self.prior)
-            return self.fit_cache.fit(key, train)
-
-        def reconstruction(model: Any, reused: bool, **extra: Any) -> NerfReconstruction:
-            return NerfReconstruction(
-                model,
-                poses.copy(),
-                k.copy(),
-                h,
-                w,
-                self.cloud_stride,
-                config=self.config_cloud,
-                depth_estimate=self.depth_estimate,
-                front_over_table_m=self.front_over_table_m,
-                front_min_region_px=self.front_min_region_px,
-                reused=reused,
-                **extra,
+        def train() -> Any:
+            return fit(
+                Views(rgb, poses, k),
+                self.prior,
+                self.nerf_config,
+                workspace=self.bounds,
+                steps=self.steps,
             )
 
-        model, reused = fitted(self.nerf_config)
-        if self.warm_start_steps is not None:
-            self._previous = model
-        others = []
-        for seed in self.consensus_seeds:
-            other, other_reused = fitted(replace_nested(self.nerf_config, {"trainer.seed": seed}))
-            others.append(reconstruction(other, other_reused))
-            reused = reused and other_reused
-        return reconstruction(
+        if self.fit_cache is None:
+            model, reused = train(), False
+        else:
+            key = fit_key(rgb, poses, k, (self.nerf_config, self.bounds), self.steps, self.prior)
+            model, reused = self.fit_cache.fit(key, train)
+        return self.reconstruction(model, poses, k, (h, w), reused)
+
+    def reconstruction(
+        self,
+        model: Any,
+        cam2world_cv: np.ndarray,
+        intrinsic_cv: np.ndarray,
+        image_size: tuple[int, int],
+        reused: bool = False,
+    ) -> NerfReconstruction:
+        """The reconstruction this reconstructor makes of `model`, a `NerfModel` fitted on the
+        views at `cam2world_cv` (V, 4, 4, metres), `intrinsic_cv` (3, 3, pixels) of
+        `image_size` (H, W): read with its cloud stride, cloud settings and depth estimate. A
+        plug-in that fits otherwise (one that continues a round's previous fit with
+        `nerf.fit(init=...)`) reads its models with it."""
+        h, w = image_size
+        return NerfReconstruction(
             model,
-            reused,
-            obstacle_gap_m=self.obstacle_gap_m,
-            other_fits=tuple(others),
-            agreement_readouts=self.agreement_readouts,
+            np.array(cam2world_cv, dtype=np.float64),
+            np.array(intrinsic_cv, dtype=np.float64),
+            h,
+            w,
+            self.cloud_stride,
+            config=self.config_cloud,
+            depth_estimate=self.depth_estimate,
+            reused=reused,
         )

@@ -200,10 +200,11 @@ def check_policy_records(
                 f"the decision benchmark's --verify), delete its entry from {path} to record "
                 "this build"
             )
-        warnings.append(
-            f"policy {name!r} has settings its record in {path} lacks, added to the code since "
-            f"({'; '.join(added)}); taking them as their defaults were"
-        )
+        if added:  # else only settings removed at what the code now always does
+            warnings.append(
+                f"policy {name!r} has settings its record in {path} lacks, added to the code "
+                f"since ({'; '.join(added)}); taking them as their defaults were"
+            )
         stored[name] = dict(entry)
     path.write_text(json.dumps(stored, indent=2, sort_keys=True) + "\n")
     return warnings

@@ -243,11 +243,11 @@ def test_ray_backend_gives_the_serial_records(reference_run: Path, tmp_path: Pat
         assert _records(run_dir, name) == _records(reference_run, name)
 
 
-def test_smoke_run_of_the_nerf_methods_with_warm_start(tmp_path: Path):
+def test_smoke_run_of_the_nerf_methods(tmp_path: Path):
     methods = ("rgbgrasp", "rgbgrasp-no-rank", "instant-ngp")
     fields = {k: getattr(TINY, k) for k in ("scenes", "materials", "rounds", "seed")}
     fields.update(num_objects=2, num_views=3, image_size=(48, 64), robot="flying")
-    config = benchmark_config(methods, nerf_steps=2, nerf_warm_start_steps=1, **fields)
+    config = benchmark_config(methods, nerf_steps=2, **fields)
     assert run_benchmark(config, tmp_path) == 0
     rounds = read_jsonl(tmp_path / "rounds.jsonl")
     assert sorted(r["method"] for r in rounds) == sorted(methods)
@@ -255,9 +255,7 @@ def test_smoke_run_of_the_nerf_methods_with_warm_start(tmp_path: Path):
     assert {a["method"] for a in attempts} == set(methods)
     assert all(a["depth_rmse_m"] is not None and a["depth_rmse_m"] > 0 for a in attempts)
     stored = json.loads((tmp_path / "config.json").read_text())["policies"]
-    assert all(
-        p["options"]["reconstructor_options"] == {"steps": 2, "warm_start_steps": 1} for p in stored
-    )
+    assert all(p["options"]["reconstructor_options"] == {"steps": 2} for p in stored)
 
 
 def test_sigterm_stops_on_a_committed_round_with_a_summary_and_resumes(tmp_path: Path):

@@ -278,7 +278,7 @@ def test_variants_sharing_a_fit_cache_are_set_against_the_one_that_trained():
     specs = {
         "rgbgrasp": _spec(),
         "trained": _spec(fit_cache="runs/c"),
-        "reused": _spec(fit_cache="runs/c", obstacle_gap_m=0.01),
+        "reused": _spec(fit_cache="runs/c", depth_estimate="first-opaque"),
         "other-seed": _spec(fit_cache="runs/c", **{"trainer.seed": 1}),  # its own fits there
         "elsewhere": _spec(fit_cache="runs/d"),
     }

@@ -26,16 +26,16 @@ def _run(monkeypatch, out, *extra: str) -> list[dict]:
 
 def test_variants_are_paired_per_scene_with_the_baseline(tmp_path, monkeypatch, capsys):
     base = _run(monkeypatch, tmp_path / "base.json", "--threads", "1")
-    focus = "trainer.off_table_focus_fraction=0.5"
-    variant = _run(monkeypatch, tmp_path / "focus.json", "--threads", "1", "--nerf", focus)
+    seed = "trainer.seed=1"
+    variant = _run(monkeypatch, tmp_path / "seed.json", "--threads", "1", "--nerf", seed)
     assert all("objects_within_5mm" in line for line in base + variant)
     reconstruction_compare.main(
         [
             str(tmp_path / "base_scenes.jsonl"),
-            str(tmp_path / "focus_scenes.jsonl"),
+            str(tmp_path / "seed_scenes.jsonl"),
             "--labels",
-            "uniform",
-            "off-table",
+            "seed-0",
+            "seed-1",
             "--name",
             "cmp",
             "--out-dir",
@@ -44,7 +44,7 @@ def test_variants_are_paired_per_scene_with_the_baseline(tmp_path, monkeypatch, 
     )
     rows = json.loads((tmp_path / "cmp.json").read_text())["rows"]
     overall = next(r for r in rows if r["scene"] == "all")
-    assert overall["variant"] == "off-table" and overall["scenes"] == 2
+    assert overall["variant"] == "seed-1" and overall["scenes"] == 2
     expected = np.mean(
         [v["depth_rmse_m"] - b["depth_rmse_m"] for v, b in zip(variant, base, strict=True)]
     )

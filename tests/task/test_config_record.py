@@ -24,9 +24,9 @@ def test_an_agents_record_holds_its_defaults_and_an_option_is_the_field_it_chang
     assert record_differences(default, config_record(fewer)) == [
         "reconstructor.nerf_config.trainer.steps: 300 -> 200"
     ]
-    margin = method_policy(Workspace(), method="rgbgrasp", detector_options={"tip_margin": 0.005})
+    margin = method_policy(Workspace(), method="rgbgrasp", detector_options={"palm_margin": 0.006})
     assert record_differences(default, config_record(margin)) == [
-        "detector.config.tip_margin: 0.0 -> 0.005"
+        "detector.config.palm_margin: 0.004 -> 0.006"
     ]
     cached = method_policy(
         Workspace(), method="rgbgrasp", reconstructor_options={"fit_cache": str(tmp_path)}
@@ -78,3 +78,27 @@ def test_a_setting_whose_default_changed_what_the_code_did_is_a_difference():
     )
     assert record_differences(old, as_before, added=added) == []
     assert added == ['reconstructor.nerf_config.mlp_backend: "torch"']
+
+
+def test_a_setting_removed_at_what_the_code_now_does_is_no_difference():
+    """A record made while `finger_margin` and `warm_start_steps` existed: at the values the code
+    now always behaves as (`settings_removed`) they are no difference; at another value each
+    is one, named with both; a removed key of a class that lists no such setting is one too."""
+    new = config_record(method_policy(Workspace(), method="rgbgrasp"))
+    old = json.loads(json.dumps(new))
+    old["detector"]["config"]["finger_margin"] = 0.0
+    old["reconstructor"]["warm_start_steps"] = None
+    old["reconstructor"]["consensus_seeds"] = []
+    old["reconstructor"]["nerf_config"]["trainer"]["change_focus_fraction"] = 0.0
+    assert record_differences(old, new) == []
+    old["detector"]["config"]["finger_margin"] = 0.005
+    old["reconstructor"]["warm_start_steps"] = 100
+    old["reconstructor"]["nerf_config"]["trainer"]["change_focus_fraction"] = 0.5
+    old["hand"]["knuckle_width"] = 0.01
+    assert record_differences(old, new) == [
+        "detector.config.finger_margin: 0.005 -> (removed: the code now always does 0.0)",
+        "hand.knuckle_width: 0.01 -> (absent)",
+        "reconstructor.nerf_config.trainer.change_focus_fraction: 0.5 -> (removed: the code "
+        "now always does 0.0)",
+        "reconstructor.warm_start_steps: 100 -> (removed: the code now always does null)",
+    ]

@@ -34,10 +34,7 @@ How it works, in the world frame (metres); the module doing each step in bracket
    order.
 
 Because a front-depth map stores the first material along the approach, the finger and casing
-checks cover the whole straight-line path in, not only the final pose. Obstacle points
-(`SceneEstimate.obstacle_cloud`: material the reconstruction is unsure of, such as a glass
-pane's front where the cloud shows the table behind it) go into a second set of maps that only
-the finger-sweep and casing checks read; they are never contacts nor the run. Isolated holes in a
+checks cover the whole straight-line path in, not only the final pose. Isolated holes in a
 noisy cloud are bridged by a gap tolerance along the closing axis; a hole that hides the
 material a finger would land on cannot be told from free space.
 """

@@ -75,9 +75,6 @@ class ObjectCloud:
     """(T, 3) voxel-thinned table points; they only mark columns as seen."""
     floor_z: float
     """Lowest world z any corner of the hand may reach (table top + clearance or layer)."""
-    obstacle_points: np.ndarray
-    """(K, 3) points the hand must clear but may not grasp (`SceneEstimate.obstacle_cloud`),
-    cropped and thinned like `points`; (0, 3) where none were given."""
 
 
 def object_cloud(
@@ -86,12 +83,9 @@ def object_cloud(
     lower: np.ndarray,
     upper: np.ndarray,
     config: AntipodalDetectorConfig,
-    obstacles: np.ndarray | None = None,
 ) -> ObjectCloud | None:
     """The object cloud of validated (N, 3) `points` in the workspace box `lower`..`upper`, or
-    None when too few object points (or none inside the workspace) are left; `obstacles`
-    (K, 3) are kept where they lie above the table layer within the crop, and where they have
-    `outlier_min_neighbors` neighbours among themselves and the object points."""
+    None when too few object points (or none inside the workspace) are left."""
     cfg = config
     table_z = lower[2]
     near = _within_crop(points, lower, upper, cfg.crop_margin)
@@ -117,18 +111,7 @@ def object_cloud(
     if len(contact_pool) == 0:
         return None
     table_points, _ = voxel_downsample(points[near & ~above], cfg.voxel_size)
-    obstacle_points = np.zeros((0, 3))
-    if obstacles is not None and len(obstacles):
-        inside = _within_crop(obstacles, lower, upper, cfg.crop_margin)
-        above_table = obstacles[:, 2] > table_z + layer
-        kept, _ = voxel_downsample(obstacles[inside & above_table], cfg.voxel_size)
-        if len(kept):
-            both = cKDTree(np.concatenate([obj, kept]))
-            inliers = radius_inlier_mask(kept, cfg.outlier_radius, cfg.outlier_min_neighbors, both)
-            obstacle_points = kept[inliers]
-    return ObjectCloud(
-        obj, tree, lazy_normals, contact_pool, table_points, floor_z, obstacle_points
-    )
+    return ObjectCloud(obj, tree, lazy_normals, contact_pool, table_points, floor_z)
 
 
 def _within_crop(points: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: float):

@@ -18,6 +18,10 @@ class AntipodalDetectorConfig:
     }
     """What the code did before these settings existed, where their default does otherwise: a
     run recorded before (`rgbgrasp_task.config_record`) is not resumed with the new default."""
+    settings_removed: ClassVar[dict[str, Any]] = {"finger_margin": 0.0, "tip_margin": 0.0}
+    """Settings removed from the library after commit 96f0e41, at the value the code now always
+    behaves as (`rgbgrasp_task.config_record`); `benchmarks/studies/README.md` says where each
+    went."""
 
     hand: HandGeometry | None = None
     """The hand whose grasps are detected and checked for collision. None: the scene's hand
@@ -78,16 +82,6 @@ class AntipodalDetectorConfig:
     finger_clearance: float = 0.0075
     """Free gap left between the object and each open finger; part of the width. Generous, as
     the cloud's surface may lie inside the true one (noise, a simulator's convex hulls)."""
-    finger_margin: float = 0.0
-    """The fingers' sweep is checked on maps in which every cell holds the first material
-    within this distance across the approach (`FrontDepthMaps.grown`): each finger grown by it
-    on every side, against surfaces that lie a few millimetres off the true ones. 0 checks the
-    finger itself."""
-    tip_margin: float = 0.0
-    """The fingertips must stop this far in front of the first material in the columns they
-    sweep (the finger grown by it at its tip, along the approach): against material the cloud
-    shows deeper than it is, such as the floor inside a bowl that a rim grasp's inner finger
-    reaches down to."""
     min_finger_clearance: float = 0.004
     """The clearance shrinks to this for objects nearly as wide as the hand's opening."""
     gap_tolerance: float = 0.005
@@ -101,13 +95,9 @@ class AntipodalDetectorConfig:
     but the ground-truth oracle's, `SceneEstimate.true_surfaces`), the thinnest material
     between the pads a returned grasp may close on, measured on the points after the widths
     are tightened; 0: no floor beyond `min_chord` (the default until 2026-12-23). Against wall
-    pinches (a bowl's or a cup's rim, 3-5 mm thick): on the decision benchmark's logged
-    decisions, grasps that closed on under 14 mm succeeded 0.43 of the time on NeRF clouds and
-    0.48 on fused sensor depth, against 0.94 on true depth
-    (`benchmarks/results/wall_pinches_by_chord.md`). Forbidding them raised fused sensor
-    depth's success from 0.74 to 0.81 on that benchmark, and the NeRF's by 0.03 [0.01, 0.05]
-    pooled over five fits, -0.02 to +0.07 from fit to fit (`benchmarks/results/
-    wall_pinches.md`; on a fresh fit decided in full under both, 0.78 -> 0.85)."""
+    pinches (a bowl's or a cup's rim, a few millimetres thick), which an estimated cloud's
+    grasps rarely hold: measured in `benchmarks/results/wall_pinches_by_chord.md` and
+    `benchmarks/results/wall_pinches.md`."""
     min_depth: float = 0.01
     """Least reach of the fingertips past the first material between them: a pinch of a rim's
     top few millimetres slips."""

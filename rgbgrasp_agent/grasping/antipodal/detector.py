@@ -59,8 +59,8 @@ class AntipodalGraspDetector:
     def detect(self, scene: SceneEstimate, *, seed: int | None = None) -> list[Grasp]:
         """Grasps on the scene's cloud, best first (`GraspDetector.detect`); [] for an empty
         cloud. Reads `scene.cloud` (points, and normals and colours where given),
-        `scene.workspace`, `scene.hand` (unless the constructor pinned a hand),
-        `scene.obstacle_cloud` and `scene.true_surfaces`."""
+        `scene.workspace`, `scene.hand` (unless the constructor pinned a hand) and
+        `scene.true_surfaces`."""
         cloud = scene.cloud
         if len(cloud.points) == 0:
             return []
@@ -71,7 +71,6 @@ class AntipodalGraspDetector:
             colors=cloud.colors,
             seed=seed,
             hand=scene.hand,
-            obstacles=None if scene.obstacle_cloud is None else scene.obstacle_cloud.points,
             true_surfaces=scene.true_surfaces,
         )
 
@@ -84,7 +83,6 @@ class AntipodalGraspDetector:
         colors: np.ndarray | None = None,
         seed: int | None = None,
         hand: HandGeometry | None = None,
-        obstacles: np.ndarray | None = None,
         true_surfaces: bool = False,
     ) -> list[Grasp]:
         """Grasps on a world-frame cloud, best first; an empty list when nothing is graspable.
@@ -97,23 +95,18 @@ class AntipodalGraspDetector:
             seed: seeds the sampling (the config's `seed` where None).
             hand: the hand to plan for, unless the constructor pinned one; `PANDA_HAND` where
                 neither gives one.
-            obstacles: optional (K, 3) points the hand must clear (fingers on the way in, the
-                casing) but that are never contacts or the object between the fingers:
-                material the reconstruction is unsure of (`SceneEstimate.obstacle_cloud`).
             true_surfaces: the cloud is the scene's true surfaces (ground truth), not an
                 estimate of them: `min_chord_estimated` (no grasp on an estimate closes on
                 less material) does not apply.
         """
         points, normals, _ = validate_point_cloud(points, normals, colors)
-        if obstacles is not None and len(obstacles):
-            obstacles, _, _ = validate_point_cloud(obstacles, None, None)
         ws = Workspace.coerce(workspace)
         lower, upper = np.asarray(ws.lower), ws.upper
         cfg = self.config
         hand = self.hand_for(hand)
         rng = np.random.default_rng(cfg.seed if seed is None else seed)
 
-        cloud = object_cloud(points, normals, lower, upper, cfg, obstacles)
+        cloud = object_cloud(points, normals, lower, upper, cfg)
         if cloud is None:
             return []
         context = DetectionContext.build(cloud, self._directions, lower, upper, hand, cfg)

@@ -8,11 +8,8 @@ A candidate is dropped when the run is wider than the hand, when the columns the
 through on the way in hold material in front of the fingertips, when the fingertips reach less
 than `min_depth` past the run's first material, when a corner of the hand goes below the table,
 when the casing's footprint holds material in front of its face, or when the contacts fall
-outside the friction cone (`contacts.py`). Obstacle points (material the reconstruction is
-unsure of) count in the fingers' and the casing's checks only, never in the run; the fingers'
-check can read the maps grown by a margin (`finger_margin`) and keep the tips short of
-material (`tip_margin`). Survivors are scored. Frames: world, metres; map reads are in cells
-of the maps' planes.
+outside the friction cone (`contacts.py`). Survivors are scored. Frames: world, metres; map
+reads are in cells of the maps' planes.
 """
 
 from __future__ import annotations
@@ -45,12 +42,8 @@ class DetectionContext:
     """The hand of this call (the constructor's, the scene's or `PANDA_HAND`)."""
     cloud: ObjectCloud
     maps: FrontDepthMaps
-    obstacle_maps: FrontDepthMaps
-    """The maps of the object points and the obstacle points together, which the fingers'
-    sweep and the casing must clear; `maps` itself where there are no obstacle points."""
-    finger_maps: FrontDepthMaps
-    """What the fingers' sweep must clear: `obstacle_maps` grown by the config's
-    `finger_margin` (`obstacle_maps` itself at 0)."""
+    """The front-depth maps of the object points, which the fingers' sweep and the casing must
+    clear."""
     grid: ProfileGrid
     depths: np.ndarray
     """(K,) fixed TCP offsets behind a contact, metres."""
@@ -73,24 +66,12 @@ class DetectionContext:
         maps = FrontDepthMaps.over_workspace(
             cloud.points, cloud.table_points, directions, lower, upper, hand, cfg
         )
-        obstacle_maps = maps
-        if len(cloud.obstacle_points):
-            obstacle_maps = FrontDepthMaps.over_workspace(
-                np.concatenate([cloud.points, cloud.obstacle_points]),
-                cloud.table_points,
-                directions,
-                lower,
-                upper,
-                hand,
-                cfg,
-            )
         depths = candidate_depths(hand) if cfg.depths is None else np.asarray(cfg.depths, float)
         # The table's points say which columns the cameras saw; without enough of them (a
         # cloud cropped above the table) no column can be judged unseen.
         judge_unseen = cfg.unseen_blocks_fingers and len(cloud.table_points) >= cfg.min_table_points
         grid = ProfileGrid.for_hand(hand, cfg)
-        finger_maps = obstacle_maps.grown(cfg.finger_margin)
-        return cls(cfg, hand, cloud, maps, obstacle_maps, finger_maps, grid, depths, judge_unseen)
+        return cls(cfg, hand, cloud, maps, grid, depths, judge_unseen)
 
 
 @dataclass(frozen=True)
@@ -135,11 +116,7 @@ def evaluate_batch(
     ok = runs.fits.copy()
     tally(counts, "width fits", ok)
     c = open_fingers(c, runs, hand, cfg)
-    blocked = occupied
-    if context.finger_maps is not context.maps or cfg.tip_margin > 0.0:
-        ray_blocking, _ = read_profiles(rays, context.finger_maps, grid, False)
-        blocked = tcp_relative(ray_blocking, ray, c) < hand.tip_z + cfg.tip_margin
-    ok &= fingers_free(c, runs, blocked | ray_unseen[ray], grid, hand)
+    ok &= fingers_free(c, runs, occupied | ray_unseen[ray], grid, hand)
     tally(counts, "fingers free", ok)
     c = measure_run(c, runs, front, occupied, grid, hand)
     ok &= hand.tip_z - c.material_front >= cfg.min_depth
@@ -150,7 +127,7 @@ def evaluate_batch(
     c = replace(c, position=c.tcp + c.shift[:, None] * c.y)
     c = c.take(corner_heights(c, hand).min(axis=1) >= context.cloud.floor_z)
     tally(counts, "above table", c)
-    c = c.take(casing_free(c, context.obstacle_maps, hand, cfg))
+    c = c.take(casing_free(c, context.maps, hand, cfg))
     tally(counts, "casing free", c)
     if len(c) == 0:
         return GraspFields.empty()

@@ -9,10 +9,9 @@ says which columns hold any point at all (object or table): the cameras saw them
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from rgbgrasp_agent.grasping.antipodal.config import AntipodalDetectorConfig
 from rgbgrasp_task.hand import HandGeometry
@@ -101,22 +100,6 @@ class FrontDepthMaps:
             cfg.seen_cell,
             (lower - cfg.observed_margin, upper + cfg.observed_margin),
         )
-
-    def grown(self, margin: float) -> FrontDepthMaps:
-        """These maps with every cell holding the first material within `margin` (metres)
-        across the direction, cell centre to cell centre: the material grown by `margin`
-        sideways, or equally what a hand grown by it would meet. `self` at a margin under one
-        cell."""
-        reach = int(np.floor(margin / self.pixel + 1e-9))
-        if reach < 1:
-            return self
-        offsets = np.arange(-reach, reach + 1)
-        disc = np.hypot(*np.meshgrid(offsets, offsets, indexing="ij")) <= margin / self.pixel
-        depth = ndimage.minimum_filter(self.depth, footprint=disc[None], mode="nearest")
-        _clear_border(depth)
-        d, size, pool = len(depth), depth.shape[1], self.pool
-        pooled = depth.reshape(d, size // pool, pool, size // pool, pool).min(axis=(2, 4))
-        return replace(self, depth=depth, pooled=pooled)
 
     def lookup(
         self,

@@ -8,9 +8,8 @@ from rgbgrasp_agent.grasping.scene import PointCloud, SceneEstimate
 from rgbgrasp_task.hand import PANDA_HAND
 
 
-def scene_of(points, workspace, **readings: np.ndarray) -> SceneEstimate:
-    """A scene estimate holding only the cloud `points` (no depth maps), and the clouds of
-    `readings` as its other readings (`SceneEstimate.alternative`)."""
+def scene_of(points: np.ndarray, workspace) -> SceneEstimate:
+    """A scene estimate holding only the cloud `points` (no depth maps)."""
     return SceneEstimate(
         cam2world_cv=np.eye(4)[None],
         intrinsic_cv=np.eye(3),
@@ -19,5 +18,4 @@ def scene_of(points, workspace, **readings: np.ndarray) -> SceneEstimate:
         cloud=lambda: PointCloud(points),
         workspace=workspace,
         hand=PANDA_HAND,
-        alternatives={name: (lambda p=p: PointCloud(p)) for name, p in readings.items()},
     )

@@ -357,11 +357,10 @@ def _scene(
     workspace: Workspace,
     hand=PANDA_HAND,
     normals: np.ndarray | None = None,
-    obstacles: np.ndarray | None = None,
     true_surfaces: bool = False,
 ) -> SceneEstimate:
-    """A scene estimate whose cloud is `points` and whose obstacle cloud is `obstacles` (no
-    views: the detector reads only the clouds), the true surfaces where `true_surfaces`."""
+    """A scene estimate whose cloud is `points` (no views: the detector reads only the cloud),
+    the true surfaces where `true_surfaces`."""
     return SceneEstimate(
         cam2world_cv=np.eye(4)[None],
         intrinsic_cv=np.eye(3),
@@ -370,7 +369,6 @@ def _scene(
         cloud=lambda: PointCloud(points, normals),
         workspace=workspace,
         hand=hand,
-        obstacles=None if obstacles is None else lambda: PointCloud(obstacles),
         true_surfaces=true_surfaces,
     )
 
@@ -407,112 +405,3 @@ def test_an_empty_scene_cloud_gives_no_grasp(workspace):
     assert detector.detect(_scene(np.zeros((0, 3)), workspace)) == []
     with pytest.raises(ValueError, match="empty"):
         detector.detect_points(np.zeros((0, 3)), workspace)
-
-
-def test_obstacle_points_block_the_fingers_but_are_never_grasped(detector, workspace):
-    """Walls given as obstacle points (material the reconstruction is unsure of) reject the
-    grasps on the box between them as walls in the cloud do; a box made only of obstacle
-    points is never grasped; no obstacle points change nothing."""
-    walled = _walled_box(0.01, seed=8)
-    box_only = sample_scene(
-        [Primitive("box", (0.04, 0.10, 0.05), tuple(CENTRE), YAW)], 20000, np.random.default_rng(8)
-    )
-    free = detector.detect_points(box_only, workspace)
-    assert _narrow_grasps_on_box(free)
-    assert detector.detect_points(box_only, workspace, obstacles=np.zeros((0, 3))) == free
-    walls = walled[(walled[:, 2] > 0.005) & (np.abs((walled[:, :2] - CENTRE) @ NARROW[:2]) > 0.03)]
-    blocked = detector.detect_points(box_only, workspace, obstacles=walls)
-    assert _narrow_grasps_on_box(blocked) == []
-    for g in blocked:
-        assert not in_collision(walls, g, table_z=0.0, sweep=0.10, margin=-0.001)
-    # Obstacle points are never contacts: with the box given as obstacles only, the grasps
-    # are on the other object, away from the box.
-    other = Primitive("box", (0.04, 0.04, 0.05), (0.36, -0.1), 0.0)
-    two = sample_scene(
-        [Primitive("box", (0.04, 0.10, 0.05), tuple(CENTRE), YAW), other],
-        30000,
-        np.random.default_rng(8),
-    )
-    on_box = (np.linalg.norm(two[:, :2] - CENTRE, axis=1) < 0.07) & (two[:, 2] > 0.005)
-    both = detector.detect_points(two, workspace)
-    assert any(np.linalg.norm(g.position[:2] - CENTRE) < 0.05 for g in both)
-    elsewhere = detector.detect_points(two[~on_box], workspace, obstacles=two[on_box])
-    assert elsewhere
-    assert all(np.linalg.norm(g.position[:2] - CENTRE) > 0.07 for g in elsewhere)
-
-
-def test_detect_reads_the_scenes_obstacle_cloud(detector, workspace):
-    walled = _walled_box(0.01, seed=9)
-    walls = walled[(walled[:, 2] > 0.005) & (np.abs((walled[:, :2] - CENTRE) @ NARROW[:2]) > 0.03)]
-    box_only = walled[
-        (walled[:, 2] <= 0.005) | (np.abs((walled[:, :2] - CENTRE) @ NARROW[:2]) <= 0.03)
-    ]
-    scene = _scene(box_only, workspace)
-    assert scene.obstacle_cloud is None
-    scene = _scene(box_only, workspace, obstacles=walls)
-    assert detector.detect(scene, seed=3) == detector.detect_points(
-        box_only, workspace, seed=3, obstacles=walls
-    )
-    with pytest.raises(ValueError):
-        detector.detect_points(box_only, workspace, obstacles=np.full((4, 3), np.nan))
-
-
-def test_a_finger_margin_keeps_the_fingers_that_far_from_material(workspace):
-    """With 3.2 cm gaps a finger (1.8 cm) and its clearance (0.75 cm) fit beside the box, a
-    2.5 mm map cell included; grown by a 5 mm margin on every side they need 3.05 cm and up to
-    a cell more, and the narrow-side grasp is gone (on 3.5 cm gaps it is not: the margin then
-    fits, which only a detection's few samples had hidden), while the box alone keeps it (the
-    margin stays inside the clearance)."""
-    cloud = _walled_box(0.032, seed=8)
-    plain = make_detector("antipodal").detect_points(cloud, workspace)
-    assert any(abs(g.closing @ NARROW) > 0.99 for g in _narrow_grasps_on_box(plain))
-    grown = make_detector("antipodal", finger_margin=0.005)
-    walled = grown.detect_points(cloud, workspace)
-    assert not any(abs(g.closing @ NARROW) > 0.99 for g in _narrow_grasps_on_box(walled))
-    box = sample_scene(
-        [Primitive("box", (0.04, 0.10, 0.05), tuple(CENTRE), YAW)], 20000, np.random.default_rng(8)
-    )
-    alone = grown.detect_points(box, workspace)
-    assert any(abs(g.closing @ NARROW) > 0.99 for g in _narrow_grasps_on_box(alone))
-
-
-def test_a_tip_margin_keeps_the_fingertips_that_far_above_material(workspace):
-    """2 cm tall walls in 1 cm gaps beside the box: the narrow-side grasps reach down to just
-    above the walls; with a tip margin their fingertips stop that much higher, and some
-    narrow-side grasp is still there."""
-    cloud = _walled_box(0.01, seed=8, wall_height=0.02)
-    margin = 0.008
-
-    def lowest_tip(detector):
-        narrow = [
-            g
-            for g in _narrow_grasps_on_box(detector.detect_points(cloud, workspace))
-            if abs(g.closing @ NARROW) > 0.99
-        ]
-        assert narrow
-        return min(g.position[2] + PANDA_HAND.tip_z * g.approach[2] for g in narrow)
-
-    assert lowest_tip(make_detector("antipodal")) < 0.02 + margin
-    assert lowest_tip(make_detector("antipodal", tip_margin=margin)) >= 0.02 + margin - 0.001
-
-
-def test_grown_maps_hold_the_nearest_material_within_the_margin():
-    """One point: the grown map holds its depth in the cells within the margin of its cell
-    (a disc), +inf elsewhere and on the border; under one cell the maps are returned as they
-    are."""
-    from rgbgrasp_agent.grasping.antipodal.front_depth import FrontDepthMaps
-
-    down = np.array([[0.0, 0.0, -1.0]])
-    point = np.array([[0.0011, 0.0012, 0.05]])
-    seen_box = (np.full(3, -0.1), np.full(3, 0.1))
-    maps = FrontDepthMaps.build(point, down, np.zeros(3), 0.03, 0.0025, 3, point, 0.01, seen_box)
-    assert maps.grown(0.002) is maps
-    grown = maps.grown(0.005)
-    filled = np.isfinite(grown.depth[0])
-    assert filled.sum() == 13  # the cells within 2 cells of the point's, centre to centre
-    (i,), (j,) = np.nonzero(np.isfinite(maps.depth[0]))
-    ii, jj = np.nonzero(filled)
-    assert np.all(np.hypot(ii - i, jj - j) <= 2.0)
-    assert np.all(grown.depth[0][filled] == maps.depth[0][i, j])
-    assert np.isinf(grown.depth[0][[0, -1]]).all() and np.isinf(grown.depth[0][:, [0, -1]]).all()
-    assert np.array_equal(grown.pooled[0], grown.depth[0].reshape(8, 3, 8, 3).min(axis=(1, 3)))

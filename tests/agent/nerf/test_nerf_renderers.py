@@ -15,7 +15,6 @@ from rgbgrasp_agent.nerf.renderers import (
     render_crossing_depth,
     render_depth,
     render_median_depth,
-    render_median_or_front_depth,
     render_rgb,
 )
 from rgbgrasp_agent.nerf.samplers import bin_deltas, sample_points, uniform_bins
@@ -106,21 +105,3 @@ def test_first_opaque_depth_stops_at_a_faint_surface_in_front():
     torch.testing.assert_close(first[0], torch.tensor(1.0 + 0.1 * (0.25 / 0.3)))
     assert first[1] == 3.0 and first[2] == 3.0  # never 0.25 opaque: the far end
     torch.testing.assert_close(render_crossing_depth(w, bins, 0.5), render_median_depth(w, bins))
-
-
-def test_median_or_front_depth_takes_a_sharp_front_but_not_a_haze():
-    # Depths in metres, bins of 5 mm over 0.3 m. Ray 0: a glass front, 0.3 opaque within one
-    # bin at 0.10 m, the table behind it at 0.20 m. Ray 1: haze, the same 0.3 of weight spread
-    # evenly over 0.05-0.15 m before the same table. Ray 2: one opaque surface.
-    bins = torch.linspace(0.0, 0.3, 61).expand(3, 61)
-    w = torch.zeros(3, 60)
-    w[0, 20], w[0, 40] = 0.3, 0.7
-    w[1, 10:30], w[1, 40] = 0.3 / 20, 0.7
-    w[2, 30] = 0.95
-    args = dict(front_level=0.25, onset_level=0.05, max_rise_m=0.02, min_gap_m=0.01)
-    median = render_median_depth(w, bins)
-    depth = render_median_or_front_depth(w, bins, median, **args)
-    torch.testing.assert_close(depth[0], torch.tensor(0.1 + 0.005 * (0.25 / 0.3)))
-    assert median[0] > 0.2  # the median saw through the glass
-    torch.testing.assert_close(depth[1], median[1])  # a haze is no surface: the median
-    torch.testing.assert_close(depth[2], median[2])  # one surface: the median
