@@ -44,6 +44,12 @@ class AntipodalGraspDetector:
         hand: HandGeometry | None = None,
         **overrides: object,
     ):
+        removed = sorted(set(overrides) & set(AntipodalDetectorConfig.settings_removed))
+        if removed:
+            raise TypeError(
+                f"unknown option {', '.join(removed)} of the antipodal detector: removed from the "
+                "library after commit 96f0e41 (benchmarks/studies/README.md)"
+            )
         base = config if config is not None else AntipodalDetectorConfig()
         if hand is not None:
             overrides["hand"] = hand
