@@ -42,6 +42,7 @@ from benchmarks.policy_args import (
 from rgbgrasp_env.protocol import (
     BACKENDS,
     ProtocolConfig,
+    check_run,
     load_config,
     trajectory_file_entry,
 )
@@ -184,7 +185,7 @@ def parse_args(
     try:
         config = ProtocolConfig(policies=tuple(build_policies(args, DEFAULT_METHODS)), **fields)
     except ValueError as error:
-        parser.error(str(error))
+        raise SystemExit(f"{parser.prog}: error: {error}") from None
     return config, args
 
 
@@ -217,6 +218,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         run_dir = args.out or RUNS_DIR / run_name(config)
         if (run_dir / "rounds.jsonl").exists():
             raise SystemExit(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
+    try:  # the whole config, before any round: not a traceback per round
+        check_run(config, args.workers, args.max_rounds, args.backend)
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"python -m benchmarks.clutter_removal: error: {error}") from None
     check_policies_build(config.policies)  # on a resume too: it may be another machine
     try:
         errors = run_benchmark(config, run_dir, args.workers, args.max_rounds, args.backend)

@@ -6,7 +6,8 @@ Compares the committed rounds both run directories hold (times and machines left
 prints, per method, how many rounds are identical; for the others, the first attempt that
 differs and the stage it differs at (`rgbgrasp_env.protocol.compare`: observation, cloud, grasp,
 outcome). With `--out`, writes `<name>.json` / `<name>.md` there (one row per round). Exits 1
-when any round differs.
+when any round differs, when the rerun lacks a committed round of the reference, or when the
+two hold different configs (each said in a line).
 """
 
 from __future__ import annotations
@@ -17,8 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from benchmarks.results_file import write_results
-from rgbgrasp_env.protocol.compare import compare_rounds
-from rgbgrasp_env.protocol.records import load_runs
+from rgbgrasp_env.protocol.compare import compare_runs, comparison_problems
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -33,9 +33,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     for run_dir in (args.reference, args.rerun):
         if not (run_dir / "rounds.jsonl").is_file():
             parser.error(f"{run_dir} is not a run directory (no rounds.jsonl)")
-    _, reference = load_runs([args.reference])
-    _, rerun = load_runs([args.rerun])
-    rows = compare_rounds(reference, rerun)
+    try:
+        comparison = compare_runs(args.reference, args.rerun)
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"{parser.prog}: error: {error}") from None
+    rows = comparison.rows
     if not rows:
         parser.error("the two run directories share no committed round")
     same, total = Counter(), Counter()
@@ -54,7 +56,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.out is not None:
         title = f"Records of {args.rerun} against {args.reference}"
         write_results(args.name, rows, title, args.out)
-    if sum(same.values()) != len(rows):
+    for line in comparison_problems(comparison):
+        print(line)
+    if not comparison.identical:
         raise SystemExit(1)
 
 

@@ -64,6 +64,7 @@ from rgbgrasp_env.clutter_removal_env import TrajectoryUnreachableError
 from rgbgrasp_env.protocol import PolicySpec, ProtocolConfig, RoundRunner, read_jsonl
 from rgbgrasp_env.protocol.config import (
     METHOD_POLICY_FACTORY,
+    check_whole_number,
     config_from_json,
     config_to_json,
     field_docs,
@@ -78,7 +79,7 @@ from rgbgrasp_env.protocol.decision_states import (
     write_states,
 )
 from rgbgrasp_env.protocol.diagnosis import KINDS
-from rgbgrasp_env.protocol.executors import run_tasks, share_cores
+from rgbgrasp_env.protocol.executors import check_workers, run_tasks, share_cores
 from rgbgrasp_env.protocol.progress import duration_text
 from rgbgrasp_env.protocol.records import KEY_FIELDS, machine_description, reopen_jsonl
 from rgbgrasp_env.protocol.run_dir import (
@@ -1025,9 +1026,19 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.verify:
         verify(args, states)
         return
+    try:  # the observation and running options, before a policy is built or a state decided
+        observed = run_config(states, args)
+        observed.check()
+        check_workers(args.workers)
+        if args.max_decisions is not None:
+            check_whole_number("max_decisions", args.max_decisions, 0)
+        if args.threads is not None:
+            check_whole_number("threads", args.threads, 1)
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"python -m benchmarks.decision_benchmark: error: {error}") from None
     specs = build_policies(args, DEFAULT_METHODS)
     check_policies_build(specs)
-    config = dataclasses.replace(run_config(states, args), policies=tuple(specs))
+    config = dataclasses.replace(observed, policies=tuple(specs))
     view_label = view_poses = None
     if args.view_trajectory is not None:
         config, view_label, view_poses = view_trajectory_config(config, args.view_trajectory)

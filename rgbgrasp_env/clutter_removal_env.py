@@ -22,6 +22,7 @@ from rgbgrasp_env.objects import (
     MESH_FIT_MODES,
     ObjectMesh,
     load_mesh_folder,
+    mesh_files,
     procedural_object_set,
 )
 from rgbgrasp_env.rendering import ProcessLocalRenderer, RenderedView, ViewRenderer
@@ -279,25 +280,23 @@ class ClutterRemovalEnv(gym.Env):
         mesh_fit_size: float | None = None,
         fingers: str = DEFAULT_FINGERS,
     ) -> None:
-        if scene not in SCENES:
-            raise ValueError(f"unknown scene {scene!r}: use one of {SCENES}")
-        if robot not in ROBOTS:
-            raise ValueError(f"unknown robot {robot!r}: use one of {ROBOTS}")
-        if materials not in MATERIAL_MODES:
-            raise ValueError(f"unknown materials {materials!r}: use one of {MATERIAL_MODES}")
-        if num_objects < 1:
-            raise ValueError(f"num_objects must be at least 1, got {num_objects}")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"unsupported render_mode {render_mode!r}")
-        if not (np.isfinite(capture_clearance) and capture_clearance >= 0):
-            raise ValueError(f"capture_clearance must be >= 0 metres, got {capture_clearance}")
-        if mesh_fit not in MESH_FIT_MODES:
-            raise ValueError(f"unknown mesh_fit {mesh_fit!r}: use one of {MESH_FIT_MODES}")
-        if fingers not in FINGER_MODELS:
-            raise ValueError(f"unknown fingers {fingers!r}: use one of {FINGER_MODELS}")
         # Fail early on a bad name or file; poses (a file read once) fix the number of views.
-        trajectory, num_views = prepare_trajectory(
-            trajectory, workspace, num_views, trajectory_config
+        trajectory, num_views = check_env_arguments(
+            scene=scene,
+            num_objects=num_objects,
+            materials=materials,
+            trajectory=trajectory,
+            num_views=num_views,
+            image_size=image_size,
+            hfov_deg=hfov_deg,
+            robot=robot,
+            object_set=object_set,
+            workspace=workspace,
+            trajectory_config=trajectory_config,
+            render_mode=render_mode,
+            capture_clearance=capture_clearance,
+            mesh_fit=mesh_fit,
+            fingers=fingers,
         )
         if isinstance(trajectory, np.ndarray):
             trajectory = trajectory.copy()  # the caller's array may change later; ours must not
@@ -737,6 +736,55 @@ class ClutterRemovalEnv(gym.Env):
             robot.move_joints(HOME_Q)
         else:
             robot.reset_home()
+
+
+def check_env_arguments(
+    *,
+    scene: str = "pile",
+    num_objects: int = 5,
+    materials: str = "mixed",
+    trajectory: str | np.ndarray = "approach",
+    num_views: int = 12,
+    image_size: tuple[int, int] = (240, 320),
+    hfov_deg: float = 65.0,
+    robot: str = "panda",
+    object_set: str | os.PathLike[str] | Sequence[ObjectMesh] = "test",
+    workspace: Workspace = Workspace(),
+    trajectory_config: TrajectoryConfig = TrajectoryConfig(),
+    render_mode: str | None = None,
+    capture_clearance: float = CAPTURE_CLEARANCE_M,
+    mesh_fit: str = "longest",
+    fingers: str = DEFAULT_FINGERS,
+) -> tuple[str | np.ndarray, int]:
+    """Check `ClutterRemovalEnv`'s arguments without building anything (its constructor calls
+    this first; `rgbgrasp_env.protocol.ProtocolConfig.check` calls it for every cell): a
+    ValueError naming the first bad value, FileNotFoundError for a mesh folder that does not
+    exist, `MeshLoadError` for a folder without mesh files (the meshes themselves are read by
+    the constructor, as are the items of an `ObjectMesh` sequence). Returns
+    `prepare_trajectory`'s (what to pass to `make_trajectory`, the number of views): a
+    trajectory file is read here and its poses returned."""
+    if scene not in SCENES:
+        raise ValueError(f"unknown scene {scene!r}: use one of {SCENES}")
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}: use one of {ROBOTS}")
+    if materials not in MATERIAL_MODES:
+        raise ValueError(f"unknown materials {materials!r}: use one of {MATERIAL_MODES}")
+    if num_objects < 1:
+        raise ValueError(f"num_objects must be at least 1, got {num_objects}")
+    if render_mode not in (None, *ClutterRemovalEnv.metadata["render_modes"]):
+        raise ValueError(f"unsupported render_mode {render_mode!r}")
+    if not (np.isfinite(capture_clearance) and capture_clearance >= 0):
+        raise ValueError(f"capture_clearance must be >= 0 metres, got {capture_clearance}")
+    if mesh_fit not in MESH_FIT_MODES:
+        raise ValueError(f"unknown mesh_fit {mesh_fit!r}: use one of {MESH_FIT_MODES}")
+    if fingers not in FINGER_MODELS:
+        raise ValueError(f"unknown fingers {fingers!r}: use one of {FINGER_MODELS}")
+    height, width = image_size
+    CameraIntrinsics.from_hfov(width, height, hfov_deg)  # raises for a bad size or field of view
+    if isinstance(object_set, (str, os.PathLike)):
+        if not (isinstance(object_set, str) and object_set in ("train", "test")):
+            mesh_files(object_set)  # the folder and its file names; the meshes load later
+    return prepare_trajectory(trajectory, workspace, num_views, trajectory_config)
 
 
 def _copy_obs(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -19,6 +19,7 @@ import numpy as np
 
 from rgbgrasp_agent.reconstruction.base import check_views
 from rgbgrasp_agent.reconstruction.fit_cache import FitCache, fit_key
+from rgbgrasp_agent.reconstruction.view_check import view_problem
 from rgbgrasp_task.frames import backproject
 from rgbgrasp_task.options import replace_nested
 from rgbgrasp_task.point_cloud import PointCloudConfig, clean_point_cloud
@@ -494,10 +495,10 @@ class NerfReconstructor:
         from rgbgrasp_agent.nerf import Views, fit
 
         poses, k, h, w = check_views(obs)
-        if featureless_views(np.asarray(obs["rgb"])):
+        if (problem := view_problem(np.asarray(obs["rgb"]))) is not None:
             # A NeRF fitted to views without texture explains nothing: it puts density anywhere
             # (phantom surfaces that a detector then grasps on), so it is not trained at all.
-            return NoReconstruction(poses.copy(), k.copy(), (h, w), "featureless_views")
+            return NoReconstruction(poses.copy(), k.copy(), (h, w), problem)
         warm = self.warm_start_steps is not None and self._previous is not None
         rgb = np.asarray(obs["rgb"])
 

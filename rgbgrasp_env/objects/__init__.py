@@ -40,6 +40,7 @@ from rgbgrasp_env.objects.mesh_folder import (
     MESH_SUFFIXES,
     FitMode,
     load_mesh_folder,
+    mesh_files,
 )
 from rgbgrasp_env.objects.procedural import (
     DEFAULT_PER_FAMILY,
@@ -81,6 +82,7 @@ __all__ = [
     "cache_dir",
     "convex_decomposition",
     "load_mesh_folder",
+    "mesh_files",
     "make_object",
     "procedural_object_set",
 ]

@@ -33,6 +33,18 @@ and the workspace."""
 MESH_SUFFIXES = (".obj", ".stl")
 
 
+def mesh_files(path: str | os.PathLike[str]) -> list[Path]:
+    """The mesh files (`MESH_SUFFIXES`) of folder `path`, sorted by name, without reading them:
+    FileNotFoundError for a missing folder, `MeshLoadError` for one that holds no mesh file."""
+    folder = Path(path)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"mesh folder {folder} does not exist")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
+    if not files:
+        raise MeshLoadError(f"no {'/'.join(MESH_SUFFIXES)} files in {folder}")
+    return files
+
+
 def load_mesh_folder(
     path: str | os.PathLike[str],
     target_size: float | None = None,
@@ -57,8 +69,7 @@ def load_mesh_folder(
     the folder holds no mesh file.
     """
     folder = Path(path)
-    if not folder.is_dir():
-        raise FileNotFoundError(f"mesh folder {folder} does not exist")
+    files = mesh_files(folder)
     if fit not in MESH_FIT_MODES:
         raise ValueError(f"unknown fit {fit!r}; expected one of {MESH_FIT_MODES}")
     if fit == "metres":
@@ -68,9 +79,6 @@ def load_mesh_folder(
         target_size = DEFAULT_FIT_SIZE_M[fit] if target_size is None else float(target_size)
         if not 0.0 < target_size < np.inf:
             raise ValueError(f"target_size must be positive metres, got {target_size}")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
-    if not files:
-        raise MeshLoadError(f"no {'/'.join(MESH_SUFFIXES)} files in {folder}")
     objects, names = [], set()
     for file in files:
         mesh = _read_user_mesh(file)

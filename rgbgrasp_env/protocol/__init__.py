@@ -42,7 +42,9 @@ Modules, one concern each:
 - `run_dir`: config.json, the crash-safe logs (`RunLog`) and `recover_run_dir`;
 - `executors`: `run_tasks` in this process, in spawned processes, or on Ray actors;
 - `progress`: the tqdm bar and the line per finished round;
-- `benchmark`: `run_benchmark(config, run_dir, workers, max_rounds, backend, report)`;
+- `benchmark`: `run_benchmark(config, run_dir, workers, max_rounds, backend, report)`, and
+  `check_run`, which refuses a bad config or option before anything runs;
+- `compare`: whether a rerun made a reference run's records (`compare_runs`, `compare_rounds`);
 - `statistics`: SR / DR with 95 % intervals inside [0, 1] (`summarize`), paired differences
   on the same scenes (`paired_comparisons`), how decisions ended (`outcomes`);
 - `replay`: `replay_round` (the logged actions through `play_round`, each step checked against
@@ -64,7 +66,7 @@ are the reader's (`benchmarks.clutter_removal_report`); `run_benchmark(report=..
 into the run directory.
 """
 
-from rgbgrasp_env.protocol.benchmark import rounds_to_run, run_benchmark
+from rgbgrasp_env.protocol.benchmark import check_run, rounds_to_run, run_benchmark
 from rgbgrasp_env.protocol.config import (
     METHOD_POLICY_FACTORY,
     PolicySpec,
@@ -104,6 +106,7 @@ __all__ = [
     "RoundResult",
     "RoundRunner",
     "Step",
+    "check_run",
     "config_from_json",
     "config_to_json",
     "load_config",

@@ -7,8 +7,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from rgbgrasp_env.protocol.config import ProtocolConfig
-from rgbgrasp_env.protocol.executors import BACKENDS, run_tasks
+from rgbgrasp_env.protocol.config import ProtocolConfig, check_whole_number
+from rgbgrasp_env.protocol.executors import check_workers, run_tasks
 from rgbgrasp_env.protocol.progress import Progress
 from rgbgrasp_env.protocol.records import RoundKey, round_key
 from rgbgrasp_env.protocol.run_dir import (
@@ -31,6 +31,22 @@ def rounds_to_run(config: ProtocolConfig, committed: set[RoundKey]) -> list[Roun
     ]
 
 
+def check_run(
+    config: ProtocolConfig, workers: int = 1, max_rounds: int | None = None, backend: str = "local"
+) -> None:
+    """What `run_benchmark` checks before it writes or runs anything, and a command line before
+    it builds anything: a policy to run, every cell's environment arguments
+    (`ProtocolConfig.check`), `workers` and `backend` (`executors.check_workers`) and
+    `max_rounds` (None or a whole number >= 0). ValueError (FileNotFoundError for a missing
+    mesh folder) with a one-line message naming the bad value."""
+    if not config.policies:
+        raise ValueError("the config names no policy")
+    check_workers(workers, backend)
+    if max_rounds is not None:
+        check_whole_number("max_rounds", max_rounds, 0)
+    config.check()
+
+
 def run_benchmark(
     config: ProtocolConfig,
     run_dir: Path,
@@ -48,14 +64,13 @@ def run_benchmark(
     a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one) stops the run, from the rounds
     committed before the stop; the interrupt is then raised again.
 
-    The policies with rounds to run are built here once and their records checked against the
-    run's (`run_dir.check_policy_records`): AnotherConfigError when one is built otherwise than
-    the rounds it already has (a changed default), before any round runs.
+    Before anything is written, `check_run` refuses a bad config or option (ValueError or
+    FileNotFoundError naming the value). The policies with rounds to run are built here once
+    and their records checked against the run's (`run_dir.check_policy_records`):
+    AnotherConfigError when one is built otherwise than the rounds it already has (a changed
+    default), before any round runs.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}: use one of {BACKENDS}")
-    if not config.policies:
-        raise ValueError("the config names no policy")
+    check_run(config, workers, max_rounds, backend)
     run_dir = Path(run_dir)
     committed = open_run_dir(config, run_dir)
     todo = rounds_to_run(config, {round_key(r) for r in committed})

@@ -10,6 +10,7 @@ import ast
 import dataclasses
 import inspect
 import json
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -171,9 +172,35 @@ class ProtocolConfig:
         for label in self.trajectories:
             if label not in self.trajectory_files:
                 _check_trajectory_name(label)
+        for name, least in (("rounds", 1), ("seed", 0), ("rmse_stride", 1)):
+            check_whole_number(name, getattr(self, name), least)
         from rgbgrasp_env.robot import check_fingers  # the robot model's import is slow
 
         check_fingers(self.fingers)
+
+    def check(self) -> None:
+        """Check every cell's environment arguments as the environment itself does
+        (`rgbgrasp_env.clutter_removal_env.check_env_arguments`: scene, materials, robot,
+        object set, number of objects and views, image size, trajectory), without building
+        one: a ValueError (FileNotFoundError for a missing mesh folder) whose one-line message
+        names the bad value. What a run calls before its first round; the constructor checks
+        only what needs no file and no environment, so that any run directory's config loads."""
+        from rgbgrasp_env.clutter_removal_env import check_env_arguments  # imports MuJoCo
+
+        for scene in self.scenes:
+            for materials in self.materials:
+                for label in self.trajectories:
+                    check_env_arguments(
+                        scene=scene,
+                        num_objects=self.num_objects,
+                        materials=materials,
+                        trajectory=self.trajectory(label),
+                        num_views=self.num_views,
+                        image_size=self.image_size,
+                        robot=self.robot,
+                        object_set=self.object_set,
+                        fingers=self.fingers,
+                    )
 
     @property
     def policy_names(self) -> tuple[str, ...]:
@@ -207,6 +234,12 @@ class ProtocolConfig:
         if trajectory_label(poses) != label:
             raise ValueError(f"trajectory file {path} changed since the run began (not {label})")
         return poses
+
+
+def check_whole_number(name: str, value: Any, least: int) -> None:
+    """ValueError naming `name` and `value` unless `value` is an integer (not a bool) >= `least`."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < least:
+        raise ValueError(f"{name} must be a whole number >= {least}, got {value!r}")
 
 
 # -- trajectories -------------------------------------------------------------------------------

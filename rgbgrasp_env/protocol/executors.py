@@ -52,9 +52,9 @@ def run_tasks(
     survive a fork), each with its share of the cores. `backend="ray"`: Ray actors on the
     cluster `ray.init()` finds (`RAY_ADDRESS`, else a local instance), `workers` at a time (0:
     one per CPU of the cluster). A task that raises is reported to `on_error`; the others go on.
+    ValueError for an unknown backend or a negative `workers`, before any task runs.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}: use one of {BACKENDS}")
+    check_workers(workers, backend)
     if not tasks:
         return
     if backend == "ray":
@@ -63,6 +63,17 @@ def run_tasks(
         _run_here(make_worker, tasks, handler)
     else:
         _run_processes(make_worker, tasks, handler, workers)
+
+
+def check_workers(workers: int, backend: str = "local") -> None:
+    """ValueError naming the bad value unless `backend` is one of `BACKENDS` and `workers` a
+    whole number >= 0 (what `run_tasks` takes: 0 and 1 run locally in this process, 0 on
+    Ray is one actor per cluster CPU)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}: use one of {BACKENDS}")
+    from rgbgrasp_env.protocol.config import check_whole_number
+
+    check_whole_number("workers", workers, 0)
 
 
 def share_cores(threads: int) -> None:

@@ -19,16 +19,16 @@ class Progress:
     `parallel` is how many rounds run at once. With `methods` (the method of each round to
     run), the time left is the rounds still to run, each at the mean seconds of the finished
     rounds of its method (committed ones included), over `parallel`: a NeRF method's rounds
-    take 30x a depth method's, and an estimate over all rounds alike said 191 s with 525 s to
-    go. A method with no finished round yet but finished attempts (`attempt`: the workers send
-    each attempt's line as it ends) counts at its mean attempt's seconds times the mean
-    attempts of a finished round: priced at the slowest finished method's mean, RGBGrasp's
-    rounds in flight behind three depth methods' made the estimate 114 s with 580 s to go. A
-    method with neither counts at the slowest method's mean (a guess until its first attempt
-    ends). Without `methods`, every round
-    counts alike; when one finishes, the others are on average half-way through theirs, and
-    the estimate counts that work, so it is not twice too high early with two workers. The bar
-    shows only on a terminal (`disable=None`); the line per round is always printed.
+    take many times a depth method's, so one mean over all rounds misjudges what is left. A
+    method with no finished round yet but finished attempts (`attempt`: the workers send each
+    attempt's line as it ends) counts at its mean attempt's seconds times the mean attempts
+    of a finished round, not at the slowest finished method's mean (which, while only depth
+    methods have finished rounds, prices a NeRF method's rounds far too low). A method with
+    neither counts at the slowest method's mean (a guess until its first attempt ends).
+    Without `methods`, every round counts alike; when one finishes, the others are on average
+    half-way through theirs, and the estimate counts that work, so it is not twice too high
+    early with two workers. The bar shows only on a terminal (`disable=None`); the line per
+    round is always printed.
     """
 
     def __init__(

@@ -28,7 +28,7 @@ def make_env(
     import rgbgrasp_env  # noqa: F401  (registers the environments)
 
     return gym.make(
-        "RGBGrasp/Packed-v1" if scene == "packed" else "RGBGrasp/Pile-v1",
+        env_id(scene),
         num_objects=config.num_objects,
         materials=materials,
         trajectory=config.trajectory(trajectory),
@@ -40,6 +40,16 @@ def make_env(
         object_set=config.object_set,
         render_mode=render_mode,
     )
+
+
+def env_id(scene: str) -> str:
+    """The registered id of the current version of `scene`'s environment ("pile" ->
+    "RGBGrasp/Pile-v1"); ValueError for a scene the environment does not have."""
+    from rgbgrasp_env.clutter_removal_env import SCENES
+
+    if scene not in SCENES:
+        raise ValueError(f"unknown scene {scene!r}: use one of {SCENES}")
+    return f"RGBGrasp/{scene.capitalize()}-v1"
 
 
 class RoundRunner:
