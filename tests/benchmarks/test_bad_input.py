@@ -39,7 +39,9 @@ def _refusal(main, argv: list[str]) -> str:
     return message
 
 
-@pytest.mark.parametrize(("flags", "named"), CLUTTER_REMOVAL_BAD, ids=lambda x: " ".join(x))
+@pytest.mark.parametrize(
+    ("flags", "named"), CLUTTER_REMOVAL_BAD, ids=[" ".join(f) for f, _ in CLUTTER_REMOVAL_BAD]
+)
 def test_clutter_removal_refuses_a_bad_value_in_one_line_before_the_first_round(
     tmp_path, flags, named
 ):
@@ -73,10 +75,10 @@ DECISION_BAD = [
 ]
 
 
-@pytest.mark.parametrize(("flags", "named"), DECISION_BAD, ids=lambda x: " ".join(x))
-def test_the_decision_benchmark_refuses_bad_observation_and_running_options(
-    tmp_path, flags, named
-):
+@pytest.mark.parametrize(
+    ("flags", "named"), DECISION_BAD, ids=[" ".join(f) for f, _ in DECISION_BAD]
+)
+def test_the_decision_benchmark_refuses_bad_observation_and_running_options(tmp_path, flags, named):
     out = tmp_path / "run"
     argv = ["--methods", "gt-depth", "--out", str(out), "--results", str(tmp_path), *flags]
     message = _refusal(decision_benchmark.main, argv)

@@ -8,8 +8,8 @@ import pytest
 
 from rgbgrasp_agent.reconstruction.view_check import (
     FEATURELESS,
-    STRUCTURE_FLOOR,
-    structure_excess,
+    STRUCTURE_Z,
+    structure_score,
     view_problem,
 )
 
@@ -32,7 +32,7 @@ def test_noise_of_any_level_is_refused(size, levels, colour):
     for _ in range(5):
         views = _noise(rng, size, levels, colour)
         assert view_problem(views) == FEATURELESS
-        assert np.all(structure_excess(views) < STRUCTURE_FLOOR)
+        assert np.all(structure_score(views) < STRUCTURE_Z)
 
 
 def test_gaussian_noise_about_a_grey_level_is_refused():
@@ -75,6 +75,16 @@ def test_structure_under_noise_passes_and_one_structured_view_is_not_enough():
     assert view_problem(lone) == FEATURELESS  # no second view to place anything by parallax
 
 
+def test_a_fine_print_that_block_averages_would_erase_passes():
+    # The NeRF tests' synthetic scene: a print of 2-3 pixel squares at 24 x 32 pixels.
+    from rgbgrasp_agent.nerf import synthetic
+
+    k = synthetic.intrinsics(32, 24, fov_y_deg=52)
+    poses = synthetic.circle(np.array([0.45, 0.0, 0.0]), 4, 360, radius=0.2, height=0.6)
+    views, _ = synthetic.render_views(synthetic.Scene(), poses, k, 24, 32)
+    assert view_problem(views.rgb) is None
+
+
 def test_views_too_small_to_judge_are_refused():
     assert view_problem(np.random.default_rng(4).integers(0, 255, (4, 4, 4, 3))) == FEATURELESS
 
@@ -115,4 +125,4 @@ def test_the_environments_real_views_pass(materials, trajectory):
         obs, _ = env.reset(seed=1)
         env.close()
         assert view_problem(obs["rgb"]) is None
-        assert np.all(structure_excess(obs["rgb"]) > 10 * STRUCTURE_FLOOR)
+        assert np.all(structure_score(obs["rgb"]) > 2 * STRUCTURE_Z)
