@@ -77,13 +77,14 @@ from benchmarks.help_format import CompactHelpFormatter, add_config_option, comp
 from benchmarks.policy_args import add_policy_arguments, build_policies, check_policies_build
 from benchmarks.results_file import RESULTS_DIR
 from rgbgrasp_env.protocol import ProtocolConfig
+from rgbgrasp_env.protocol.config import check_whole_number
 from rgbgrasp_env.protocol.decision_states import (
     DecisionState,
     build_pool,
     read_states,
     write_states,
 )
-from rgbgrasp_env.protocol.executors import run_tasks
+from rgbgrasp_env.protocol.executors import check_workers, run_tasks
 from rgbgrasp_env.protocol.run_dir import session_record
 
 SOURCE_RUNS = ("benchmarks/results/runs/approach_rgbd", "benchmarks/results/runs/approach_nerf")
@@ -309,9 +310,19 @@ def build_states(args: argparse.Namespace) -> None:
 
 def decide(args: argparse.Namespace, states: Sequence[DecisionState]) -> None:
     """The `run` subcommand: decide the pairs --out lacks, append them, then write the tables."""
+    try:  # the observation and running options, before a policy is built or a state decided
+        observed = run_config(states, args)
+        observed.check()
+        check_workers(args.workers)
+        if args.max_decisions is not None:
+            check_whole_number("max_decisions", args.max_decisions, 0)
+        if args.threads is not None:
+            check_whole_number("threads", args.threads, 1)
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"{PROG} run: error: {error}") from None
     specs = build_policies(args, DEFAULT_METHODS)
     check_policies_build(specs)
-    config = dataclasses.replace(run_config(states, args), policies=tuple(specs))
+    config = dataclasses.replace(observed, policies=tuple(specs))
     view_label = view_poses = None
     if args.view_trajectory is not None:
         config, view_label, view_poses = view_trajectory_config(config, args.view_trajectory)

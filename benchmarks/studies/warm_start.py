@@ -27,8 +27,8 @@ from rgbgrasp_agent.reconstruction.nerf import (
     NerfReconstruction,
     NerfReconstructor,
     NoReconstruction,
-    featureless_views,
 )
+from rgbgrasp_agent.reconstruction.view_check import view_problem
 from rgbgrasp_task.workspace import WorkspaceLike
 
 
@@ -67,8 +67,8 @@ class WarmStartReconstructor:
         else:
             poses, k, h, w = check_views(obs)
             rgb = np.asarray(obs["rgb"])
-            if featureless_views(rgb):
-                return NoReconstruction(poses.copy(), k.copy(), (h, w), "featureless_views")
+            if (problem := view_problem(rgb)) is not None:
+                return NoReconstruction(poses.copy(), k.copy(), (h, w), problem)
             inner = self.inner
             model = fit(
                 Views(rgb, poses, k),

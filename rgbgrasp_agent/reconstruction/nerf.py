@@ -19,6 +19,7 @@ import numpy as np
 
 from rgbgrasp_agent.reconstruction.base import check_views
 from rgbgrasp_agent.reconstruction.fit_cache import FitCache, fit_key
+from rgbgrasp_agent.reconstruction.view_check import view_problem
 from rgbgrasp_task.frames import backproject
 from rgbgrasp_task.options import replace_nested
 from rgbgrasp_task.point_cloud import PointCloudConfig, clean_point_cloud
@@ -150,19 +151,6 @@ where it is kept, not the fit: reconstructors that differ only in them load each
 from a shared `fit_cache`. Every other argument shapes the fit."""
 
 
-MIN_VIEW_CONTRAST = 8.0
-"""A view whose luminance spans fewer grey levels than this (0-255, between its 1st and 99th
-percentile) is featureless: a black frame, a lens cap, a blank wall."""
-
-
-def featureless_views(rgb: np.ndarray, min_contrast: float = MIN_VIEW_CONTRAST) -> bool:
-    """Whether every view of `rgb` (V, H, W, 3) uint8 is featureless (see `MIN_VIEW_CONTRAST`):
-    then no photometric loss can place a surface."""
-    luminance = np.asarray(rgb, dtype=np.float32).mean(axis=-1).reshape(len(rgb), -1)
-    low, high = np.percentile(luminance, [1.0, 99.0], axis=1)
-    return bool(np.all(high - low < min_contrast))
-
-
 @dataclass
 class NoReconstruction:
     """What a reconstructor returns when the observation cannot be reconstructed: no depth, no
@@ -274,10 +262,10 @@ class NerfReconstructor:
 
         poses, k, h, w = check_views(obs)
         rgb = np.asarray(obs["rgb"])
-        if featureless_views(rgb):
+        if (problem := view_problem(rgb)) is not None:
             # A NeRF fitted to views without texture explains nothing: it puts density anywhere
             # (phantom surfaces that a detector then grasps on), so it is not trained at all.
-            return NoReconstruction(poses.copy(), k.copy(), (h, w), "featureless_views")
+            return NoReconstruction(poses.copy(), k.copy(), (h, w), problem)
 
         def train() -> Any:
             return fit(

@@ -74,7 +74,7 @@ def test_cloud_and_depth_maps_use_the_chosen_depth_estimate(obs):
 
 def test_featureless_views_give_no_grasp_with_a_reason_and_no_training():
     from rgbgrasp_agent.policy import make_agent
-    from rgbgrasp_agent.reconstruction.nerf import NoReconstruction, featureless_views
+    from rgbgrasp_agent.reconstruction.nerf import NoReconstruction
 
     poses = np.stack([np.eye(4)] * 3)
     poses[:, :3, :3] = np.diag([1.0, -1.0, -1.0])
@@ -87,8 +87,6 @@ def test_featureless_views_give_no_grasp_with_a_reason_and_no_training():
     assert isinstance(plan.reconstruction, NoReconstruction)
     assert plan.timing["reconstruct_s"] < 1.0  # refused up front, not trained
     assert all(not d.any() for d in plan.depth_maps(2).values())
-    textured = np.random.default_rng(0).integers(0, 255, (3, 24, 32, 3), dtype=np.uint8)
-    assert not featureless_views(textured)
 
 
 def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, tmp_path):
