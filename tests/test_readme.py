@@ -4,12 +4,14 @@ script of pyproject.toml, or a module with a command line), its benchmark comman
 those with the user's module or poses run on tiny settings (appended flags win over the
 README's); its results tables copy their numbers from the files they link.
 
-The console scripts run here as `python -m <module>` of their entry point (the same `main`),
-so the test needs no installed scripts.
+The test needs no installed scripts: a console script's `--help` is its entry point's `main`
+run in this process, and its commands run as `python -m <module>` of that entry point (the same
+`main`).
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import re
 import shlex
@@ -124,14 +126,24 @@ def test_the_two_setup_commands_are_kept_true():
     assert config.materials == ("mixed",) and config.rounds == 2
 
 
-def test_the_user_commands_are_console_scripts():
+def help_of(entry_point: str, capsys) -> str:
+    """What the command line `module:attr` prints for `--help`, run in this process (it must
+    exit 0)."""
+    module, attr = entry_point.split(":")
+    main = getattr(importlib.import_module(module), attr)
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code in (0, None), (entry_point, capsys.readouterr().err[-2000:])
+    return capsys.readouterr().out
+
+
+def test_the_user_commands_are_console_scripts(capsys):
     scripts = console_scripts()
     assert USER_SCRIPTS <= set(scripts), sorted(USER_SCRIPTS - set(scripts))
     named = set(re.findall(r"\brgbgrasp-[a-z]+\b", README)) & {s for s in scripts}
     assert USER_SCRIPTS <= named, sorted(USER_SCRIPTS - named)
     for script in sorted(USER_SCRIPTS):
-        done = _run([*python_m(script), "--help"], ROOT)
-        assert done.returncode == 0, (script, done.stderr[-2000:])
+        assert "usage:" in help_of(scripts[script], capsys), script
 
 
 @pytest.fixture
@@ -183,12 +195,11 @@ def test_the_vgn_command_parses_and_names_its_variant():
     )
 
 
-def test_every_module_the_readme_names_has_a_command_line():
+def test_every_module_the_readme_names_has_a_command_line(monkeypatch: pytest.MonkeyPatch, capsys):
     modules = set(re.findall(r"python -m ((?:benchmarks|rgbgrasp_agent)[\w.]*)", README))
     assert "rgbgrasp_agent.from_images" in modules
     for module in sorted(modules - {"benchmarks."}):
-        done = _run(["-m", module, "--help"], ROOT)
-        assert done.returncode == 0, (module, done.stderr[-2000:])
+        assert "usage:" in help_of(f"{module}:main", capsys), module
 
 
 def results_section() -> str:
