@@ -10,14 +10,19 @@ object it names.
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
 
 
 def resolve_entry_point(spec: str) -> Any:
-    """The object that `"package.module:attribute"` names (the attribute may be dotted).
+    """The object that `"package.module:attribute"` names (the attribute may be dotted). The
+    module is looked for on `sys.path`, then in the working directory, as `python -m` would
+    find it there: a console script's path does not hold the working directory.
 
     Raises ValueError naming the problem when the spec is malformed, the module does not import
     or the attribute is missing.
@@ -26,7 +31,7 @@ def resolve_entry_point(spec: str) -> Any:
     if not sep or not module_name or not attribute:
         raise ValueError(f"{spec!r} is not a 'module:attribute' entry point")
     try:
-        obj: Any = importlib.import_module(module_name)
+        obj: Any = _import_module(module_name)
     except ImportError as error:
         raise ValueError(f"entry point {spec!r}: cannot import {module_name!r}: {error}") from error
     for part in attribute.split("."):
@@ -37,6 +42,21 @@ def resolve_entry_point(spec: str) -> Any:
                 f"entry point {spec!r}: {module_name!r} has no {attribute!r}"
             ) from None
     return obj
+
+
+def _import_module(module_name: str) -> Any:
+    """`importlib.import_module`, retried with the working directory on `sys.path` when the
+    module's top-level package is not found elsewhere but lies there."""
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        top = module_name.partition(".")[0]
+        cwd = os.getcwd()
+        here = Path(cwd, f"{top}.py").is_file() or Path(cwd, top).is_dir()
+        if error.name != top or not here or cwd in sys.path:
+            raise
+        sys.path.append(cwd)
+        return importlib.import_module(module_name)
 
 
 def short_name(name_or_entry_point: str) -> str:

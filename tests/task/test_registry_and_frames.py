@@ -44,6 +44,24 @@ def test_registry_names_lazy_entries_and_errors():
     assert records.get("a") == 42
 
 
+def test_an_entry_point_is_found_in_the_working_directory_as_python_m_finds_it(tmp_path):
+    """A console script's sys.path lacks the working directory; a user's `my_mod:make` there
+    still resolves, in a fresh interpreter started with the script's path (no "" entry)."""
+    (tmp_path / "rgbgrasp_user_module_here.py").write_text("def make():\n    return 42\n")
+    code = (
+        "import sys; sys.path = [p for p in sys.path if p not in ('', '.')]; "
+        "from rgbgrasp_task.registry import resolve_entry_point; "
+        "print(resolve_entry_point('rgbgrasp_user_module_here:make')())"
+    )
+    done = subprocess.run(
+        [sys.executable, "-P", "-c", code], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "42"
+    with pytest.raises(ValueError, match="cannot import"):
+        resolve_entry_point("rgbgrasp_user_module_here:make")  # not in this test's directory
+
+
 @dataclasses.dataclass(frozen=True)
 class _Inner:
     steps: int = 1
