@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rgbgrasp_task.frames import look_at
+from rgbgrasp_task.approach import ApproachArc, approach_arc_poses, arc_target, pose_on_circle
 from rgbgrasp_task.registry import Registry, is_entry_point, resolve_entry_point
 from rgbgrasp_task.workspace import Workspace
 
@@ -50,25 +50,37 @@ CLOSED_CIRCLE_TOLERANCE_DEG = 1e-6
 
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    """Geometry shared by the built-in trajectories (metres, degrees)."""
+    """Geometry shared by the built-in trajectories (metres, degrees); the approach arc's
+    defaults are `rgbgrasp_task.approach.ApproachArc`'s."""
 
-    radius: float = 0.22
+    radius: float = ApproachArc.radius_m
     """Horizontal distance of the camera from the scene centre."""
     circle_height: float = 0.45
     """Camera height above the table for circular trajectories."""
-    approach_start_height: float = 0.60
+    approach_start_height: float = ApproachArc.start_height_m
     """Camera height above the table at the first view of the approach trajectory."""
-    approach_end_height: float = 0.40
+    approach_end_height: float = ApproachArc.end_height_m
     """The paper's height threshold (about 40 cm) where the approach ends and the grasp begins."""
-    approach_arc_deg: float = 90.0
+    approach_arc_deg: float = ApproachArc.arc_deg
     """Angle swept by the approach trajectory's projection on the table."""
-    centre_azimuth_deg: float = 180.0
+    centre_azimuth_deg: float = ApproachArc.centre_azimuth_deg
     """Azimuth of the middle of every arc (180 = the side facing the robot)."""
     azimuth_jitter_deg: float = 30.0
     """Half-width of the uniform random shift of the arc's centre azimuth drawn at each capture
     (0 gives the same arc every time)."""
-    target_height: float = 0.05
+    target_height: float = ApproachArc.target_height_m
     """Height above the table of the point every view looks at (the scene centre)."""
+
+    def approach_arc(self) -> ApproachArc:
+        """The approach arc's geometry (`rgbgrasp_task.approach`) that this config sets."""
+        return ApproachArc(
+            radius_m=self.radius,
+            start_height_m=self.approach_start_height,
+            end_height_m=self.approach_end_height,
+            arc_deg=self.approach_arc_deg,
+            centre_azimuth_deg=self.centre_azimuth_deg,
+            target_height_m=self.target_height,
+        )
 
 
 @dataclass(frozen=True)
@@ -109,14 +121,7 @@ _FAMILIES: Registry[TrajectoryFamilyFactory] = Registry("camera trajectory famil
 
 def scene_target(workspace: Workspace, config: TrajectoryConfig) -> np.ndarray:
     """The world point every built-in view looks at."""
-    return workspace.table_center + [0.0, 0.0, config.target_height]
-
-
-def _arc_pose(target: np.ndarray, radius: float, height: float, azimuth: float) -> np.ndarray:
-    eye = np.array(
-        [target[0] + radius * math.cos(azimuth), target[1] + radius * math.sin(azimuth), height]
-    )
-    return look_at(eye, target)
+    return arc_target(workspace.table_center, config.target_height)
 
 
 def approach_trajectory(
@@ -124,21 +129,15 @@ def approach_trajectory(
 ) -> CameraTrajectory:
     """The paper's approach trajectory: a ~90 degree arc whose height falls linearly.
 
-    (x, y) is spread linearly over the arc (`config.approach_arc_deg`) around the scene centre
-    and z linearly from `approach_start_height` to `approach_end_height`; every view looks at
-    the scene centre. The record's name is "approach" at the config's default arc and
-    "approach-arc-<degrees>" otherwise.
+    The poses are `rgbgrasp_task.approach.approach_arc_poses` of the config's arc
+    (`TrajectoryConfig.approach_arc`) about the workspace's table centre: (x, y) spread linearly
+    over `config.approach_arc_deg` around the scene centre and z linearly from
+    `approach_start_height` to `approach_end_height`, every view looking at the scene centre.
+    The record's name is "approach" at the config's default arc and "approach-arc-<degrees>"
+    otherwise.
     """
-    _check_num_views(num_views)
-    if not 0 < config.approach_arc_deg <= 360:
-        raise ValueError(f"approach arc must be in (0, 360] degrees, got {config.approach_arc_deg}")
-    target = scene_target(workspace, config)
-    half = math.radians(config.approach_arc_deg) / 2
-    centre = math.radians(config.centre_azimuth_deg + azimuth_shift_deg)
-    azimuths = np.linspace(centre - half, centre + half, num_views)
-    heights = np.linspace(config.approach_start_height, config.approach_end_height, num_views)
-    poses = np.stack(
-        [_arc_pose(target, config.radius, h, a) for a, h in zip(azimuths, heights, strict=True)]
+    poses = approach_arc_poses(
+        workspace.table_center, num_views, config.approach_arc(), azimuth_shift_deg
     )
     name = f"{APPROACH_ARC_FAMILY}-{config.approach_arc_deg:g}"
     if config.approach_arc_deg == TrajectoryConfig.approach_arc_deg:
@@ -168,7 +167,9 @@ def circular_trajectory(
         azimuths = centre - math.pi + span * np.arange(num_views) / num_views
     else:
         azimuths = np.linspace(centre - span / 2, centre + span / 2, num_views)
-    poses = np.stack([_arc_pose(target, config.radius, config.circle_height, a) for a in azimuths])
+    poses = np.stack(
+        [pose_on_circle(target, config.radius, config.circle_height, a) for a in azimuths]
+    )
     return CameraTrajectory(f"circular-{view_range_deg:g}", poses, float(view_range_deg))
 
 

@@ -2,8 +2,9 @@
 
 A scene is a textured table plane (z = 0) with textured boxes (yawed) and spheres on it, lit by one
 directional light plus ambient. ``render`` returns exact RGB and z-depth for any OpenCV camera, so
-tests can check reconstructed depth against ground truth. Trajectories mirror the paper's: an
-approach arc (90 degrees of a circle around the scene, descending) and circles of a view range.
+tests can check reconstructed depth against ground truth. The approach views are the
+environment's approach arc (`rgbgrasp_task.approach`, one definition for both); `circle` gives
+views on a circle of a view range.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rgbgrasp_task.approach import ApproachArc, approach_arc_poses
 from rgbgrasp_task.frames import look_at
 
 from .views import Views
@@ -165,21 +167,18 @@ def intrinsics(width: int, height: int, fov_y_deg: float = 60.0) -> np.ndarray:
 
 
 def approach_arc(
-    center: np.ndarray,
-    num_views: int = 12,
-    radius: float = 0.35,
-    arc_deg: float = 90.0,
-    z_start: float = 0.55,
-    z_end: float = 0.40,
-    start_deg: float = 180.0,
+    center: np.ndarray, num_views: int = 12, arc: ApproachArc | None = None
 ) -> np.ndarray:
-    """(V, 4, 4) poses on the paper's approach trajectory: an arc of `arc_deg` around the scene
-    centre whose height descends linearly from z_start to z_end, each view looking at the centre."""
-    angles = np.deg2rad(start_deg + np.linspace(-arc_deg / 2, arc_deg / 2, num_views))
-    z = np.linspace(z_start, z_end, num_views)
-    c = np.asarray(center, dtype=float)
-    eyes = np.stack([c[0] + radius * np.cos(angles), c[1] + radius * np.sin(angles), z], -1)
-    return np.stack([look_at(e, c) for e in eyes])
+    """(V, 4, 4) `T_world_cam` (OpenCV) on the approach arc about the table point `center`.
+
+    The same geometry as the environment's "approach" trajectory without its random azimuth
+    shift: `rgbgrasp_task.approach.approach_arc_poses(center, num_views, arc)`, where `center`
+    is the (3,) world point of the table top below the scene centre (the default
+    `Workspace().table_center` is (0.45, 0, 0)) and `arc` is by default (None) the
+    environment's arc, `ApproachArc()`.
+    """
+    arc = ApproachArc() if arc is None else arc
+    return approach_arc_poses(np.asarray(center, dtype=float), num_views, arc)
 
 
 def circle(

@@ -26,6 +26,7 @@ from rgbgrasp_env.trajectories import (
     user_trajectory,
     view_range_of_label,
 )
+from rgbgrasp_task.approach import ApproachArc
 from rgbgrasp_task.frames import look_at, project
 from rgbgrasp_task.workspace import Workspace
 
@@ -336,3 +337,33 @@ def test_view_range_of_label_and_early_checks():
     assert prepare_trajectory("circular-90", WS, 6, CFG) == ("circular-90", 6)
     with pytest.raises(ValueError, match="unknown trajectory"):
         prepare_trajectory("circular-400", WS, 6, CFG)
+
+
+def test_the_nerf_synthetic_approach_views_are_the_environments_approach_arc():
+    """One definition: the synthetic views (NeRF tests and benchmarks) fly the environment's
+    approach arc (its default geometry, without the random azimuth shift) to the bit."""
+    from rgbgrasp_agent.nerf import synthetic
+
+    for ws in (WS, Workspace(lower=(0.25, -0.10, 0.0), size=0.25)):
+        env_poses = approach_trajectory(ws, 12, CFG).T_world_cam
+        assert synthetic.approach_arc(ws.table_center, 12).tobytes() == env_poses.tobytes()
+    wider = dataclasses.replace(CFG, approach_arc_deg=180.0, radius=0.3)
+    np.testing.assert_array_equal(
+        synthetic.approach_arc(WS.table_center, 7, wider.approach_arc()),
+        approach_trajectory(WS, 7, wider).T_world_cam,
+    )
+
+
+def test_the_configs_approach_arc_carries_every_approach_field():
+    config = TrajectoryConfig(
+        radius=0.3,
+        approach_start_height=0.7,
+        approach_end_height=0.35,
+        approach_arc_deg=120.0,
+        centre_azimuth_deg=150.0,
+        target_height=0.02,
+    )
+    arc = config.approach_arc()
+    assert (arc.radius_m, arc.start_height_m, arc.end_height_m) == (0.3, 0.7, 0.35)
+    assert (arc.arc_deg, arc.centre_azimuth_deg, arc.target_height_m) == (120.0, 150.0, 0.02)
+    assert TrajectoryConfig().approach_arc() == ApproachArc()
