@@ -110,6 +110,35 @@ def box_scene() -> SceneEstimate:
     return make_scene(T, K, render_depth(T, K, (80, 100), [box]))
 
 
+def ringed_box_scene() -> tuple[SceneEstimate, tuple[np.ndarray, np.ndarray]]:
+    """The 6 x 4 x 5 cm box of `box_scene` seen by six views 60 degrees apart, 0.25 m out and
+    0.40 m above its centre, and the box's (lower, upper) corners (m, world)."""
+    centre = Workspace().table_center
+    K = np.array([[90.0, 0.0, 49.5], [0.0, 90.0, 39.5], [0.0, 0.0, 1.0]])
+    box = (centre + [-0.03, -0.02, 0.0], centre + [0.03, 0.02, 0.05])
+    azimuths = np.radians(np.arange(6) * 60.0)
+    eyes = centre + np.stack(
+        [0.25 * np.cos(azimuths), 0.25 * np.sin(azimuths), np.full(6, 0.40)], -1
+    )
+    poses = np.stack([look_at(eye, centre + [0.0, 0.0, 0.03]) for eye in eyes])
+    depths = [render_depth(T, K, (80, 100), [box]) for T in poses]
+    scene = SceneEstimate(
+        cam2world_cv=poses,
+        intrinsic_cv=K,
+        image_size=(80, 100),
+        depth_maps=lambda stride: {i: d[::stride, ::stride] for i, d in enumerate(depths)},
+        cloud=_no_cloud,
+        workspace=Workspace(),
+        hand=PANDA_HAND,
+    )
+    return scene, box
+
+
+def box_distance(point: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Euclidean distance (m) from `point` to the axis-aligned box [lower, upper] (0 inside)."""
+    return float(np.linalg.norm(point - np.clip(point, lower, upper)))
+
+
 def seeded_network(width_bias_voxels: float = 4.0) -> VGNNetwork:
     """A randomly initialised VGNNetwork (seed 0) whose width head predicts about
     `width_bias_voxels`, so that VGN's width filter lets its grasps through."""
@@ -191,6 +220,24 @@ def test_tsdf_zero_crossing_follows_a_box_and_the_table(box_scene):
     # Stored values are (tsdf + 1) / 2 for |tsdf| < 0.98, else 0.
     stored = tsdf[tsdf > 0]
     assert stored.min() >= 0.01 - 1e-6 and stored.max() < 0.99
+
+
+def test_the_ringed_box_scene_shows_the_box_all_round():
+    """The scene of the published-checkpoint test: its six views put the box's top and its
+    four sides into the TSDF (crossings at the top and at each side's mid-height)."""
+    scene, _ = ringed_box_scene()
+    assert scene.cam2world_cv.shape == (6, 4, 4)
+    tsdf = integrate_tsdf(scene.depth_maps(1), scene.cam2world_cv, scene.intrinsics(1), Workspace())
+    # The box top at 5 cm (13.33 voxels up) over its centre column: crossing 12 -> 13.
+    assert tsdf[20, 20, 12] < 0.5 < tsdf[20, 20, 13]
+    # 2.5 cm up (k = 10) the sides lie at voxel i = 15.5 and 23.5 (x = 0.45 -/+ 0.03) and
+    # j = 16.8 and 22.2 (y = -/+ 0.02), in voxel-centre coordinates; the voxels checked lie
+    # 0.8-1.5 voxels outside a side (above 0.5) and 0.2-0.5 voxels inside (below 0.5).
+    k = 10
+    assert tsdf[14, 20, k] > 0.5 > tsdf[16, 20, k] > 0.0
+    assert tsdf[25, 20, k] > 0.5 > tsdf[23, 20, k] > 0.0
+    assert tsdf[20, 16, k] > 0.5 > tsdf[20, 17, k] > 0.0
+    assert tsdf[20, 23, k] > 0.5 > tsdf[20, 22, k] > 0.0
 
 
 def test_tsdf_reads_views_by_index_and_ignores_invalid_pixels(box_scene):
@@ -383,7 +430,21 @@ def test_random_order_is_seeded(box_scene):
     not os.environ.get("RGBGRASP_VGN_CHECKPOINT"),
     reason="set RGBGRASP_VGN_CHECKPOINT to VGN's vgn_conv.pth to check the published weights",
 )
-def test_published_checkpoint_loads_and_detects(box_scene):
+def test_published_checkpoint_grasps_a_box_seen_all_round():
+    """VGN's published network, at its default threshold, on a box it can grasp from above
+    (4 cm across, the hand opens 8 cm) seen by six views: at least one grasp, ranked, over the
+    threshold, fingertips at the box, approaching from above, executed fully open."""
     detector = VGNDetector(Path(os.environ["RGBGRASP_VGN_CHECKPOINT"]))
-    grasps = detector.detect(box_scene)
-    assert all(isinstance(g, Grasp) for g in grasps)
+    scene, (lower, upper) = ringed_box_scene()
+    grasps = detector.detect(scene, seed=0)
+
+    assert len(grasps) >= 1, detector.last_counts
+    assert detector.last_counts["views"] == 6
+    scores = [g.score for g in grasps]
+    assert scores == sorted(scores, reverse=True)
+    assert all(detector.config.quality_threshold <= s <= 1.0 for s in scores)
+    best = grasps[0]
+    assert isinstance(best, Grasp) and best.width == PANDA_HAND.max_width
+    tips = best.T_world_tcp[:3, 3] + PANDA_HAND.tip_z * best.T_world_tcp[:3, 2]
+    assert box_distance(tips, lower, upper) <= 0.03, tips
+    assert best.T_world_tcp[2, 2] < 0.0, "the approach points down, towards the table"
