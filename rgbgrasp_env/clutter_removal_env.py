@@ -116,15 +116,11 @@ class ClutterRemovalEnv(gym.Env):
     workspace after the drop box is lifted, and a packed scene drops those that find no free
     upright spot in 50 draws (they count in neither `objects_at_start` nor `objects_lost`;
     `info["objects_not_placed"]` names them and why, and the first such round of an env
-    warns). Measured with the built-in test set, 5 objects and the full arm over seeds 0-99:
-    5 are placed in 87 pile and 74 packed rounds and 4 in the others (seeds 0-19: 15 and 15 of
-    20; seeds 0, 1 and 2 of the pile all give 4, which is why short runs see 4 "in most
-    rounds"). In a pile, one object rolls over the workspace edge when the box is lifted
-    (bottles most often, then boxes, cups, a sphere, a can, a prism); in a packed scene, the
-    last object drawn (24 of 26 times; the fourth twice) is a wide one, 8-11 cm across its
-    footprint's diagonal (cups, bowls, boxes, irregular shapes), and finds no spot clear of the
-    others in its 50 draws. This is kept as it is: any change that placed them would
-    change the scenes of those seeds and so every published result.
+    warns). With the built-in set and 5 objects, some rounds of either scene hold 4 (seeds 0,
+    1 and 2 of the pile do): in a pile, an object rolls over the workspace edge when the box is
+    lifted; in a packed scene, a wide object (a cup, a bowl, a box), usually the last drawn,
+    finds no spot clear of the others in its 50 draws. This is kept as it is: any change that
+    placed them would change the scenes of those seeds and so every published result.
 
     ## Observation Space
     A `Dict`, V views of H x W pixels:

@@ -4,8 +4,7 @@ clean-up (`clean_point_cloud`) that turns any reconstruction's raw surface point
 detector's cloud.
 
 All arrays are world-frame positions in metres. The operations are vectorised over the whole
-cloud (scipy's cKDTree for neighbours, batched 3x3 eigen-decompositions for normals), so a
-50k-point cloud takes a few tens of milliseconds.
+cloud (scipy's cKDTree for neighbours, batched 3x3 eigen-decompositions for normals).
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ from rgbgrasp_env.objects.mesh import ObjectMesh
 
 # Contact parameters of the collision geoms. Torsional friction (condim 4) stops a pinched object
 # from spinning about the finger axis; the stiffer solref (time constant 10 ms, needs a timestep
-# <= 5 ms) and solimp with a 1 mm transition make stiff contacts: objects at rest on a plane sink
-# 0.03 mm, whatever their mass in MASS_RANGE_KG.
+# <= 5 ms) and solimp with a 1 mm transition make stiff contacts: objects at rest on a plane
+# sink far less than that transition, whatever their mass in MASS_RANGE_KG.
 OBJECT_FRICTION = (1.0, 0.01, 0.0001)
 OBJECT_CONDIM = 4
 OBJECT_SOLREF = (0.01, 1.0)

@@ -28,12 +28,12 @@ COACD_PARAMS: dict[str, object] = {
     "seed": 0,
 }
 """Quick CoACD cutting settings: concavity threshold 0.1, coarse sampling, a shallow cutting-plane
-search, fixed seed. CoACD's own merge stage is off: `_merge_hulls` gives pieces of the same volume
-about 2.5x faster."""
+search, fixed seed. CoACD's own merge stage is off: `_merge_hulls` merges the pieces instead
+(to the same volume, in less time)."""
 
 REPAIR_RESOLUTION = 30
-"""Voxels along the longest side when CoACD remeshes a non-manifold mesh (half the time of its
-default 50; 1.7 mm voxels on a 5 cm object)."""
+"""Voxels along the longest side when CoACD remeshes a non-manifold mesh (coarser than its
+default 50, to save time; 1.7 mm voxels on a 5 cm object)."""
 
 MAX_CONVEX_PARTS = 8
 """At most this many convex pieces per decomposed object."""
