@@ -378,6 +378,7 @@ def _same_grasp(a, b) -> None:
     assert a.width == pytest.approx(b.width, abs=1e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "method, options",
     [("rgbd-fused", {}), ("rgbgrasp", NERF_OPTIONS)],

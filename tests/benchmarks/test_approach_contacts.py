@@ -58,6 +58,7 @@ def test_rows_group_the_default_draws_and_leave_mismatches_out():
 
 
 @pytest.mark.skipif(not RECORDS_FILE.is_file(), reason="no decision benchmark records")
+@pytest.mark.slow
 def test_one_real_replay_fails_as_logged_with_a_touch_and_resumes(tmp_path, capsys):
     record = next(
         x

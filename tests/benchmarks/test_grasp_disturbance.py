@@ -94,6 +94,7 @@ def test_hardness_is_the_reference_success_by_source_and_decision():
 
 
 @pytest.mark.skipif(not RECORDS_FILE.is_file(), reason="no decision benchmark records")
+@pytest.mark.slow
 def test_one_real_replay_ends_as_logged_and_resumes(tmp_path, capsys):
     record = next(x for x in read_records(RECORDS_FILE, ["gt-depth"]) if x["outcome"] != "no_grasp")
     main(["--variants", "gt-depth", "--limit", "1", "--out", str(tmp_path)])

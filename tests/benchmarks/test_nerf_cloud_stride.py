@@ -95,6 +95,7 @@ TINY = benchmark_config(
 )
 
 
+@pytest.mark.slow
 def test_every_logged_state_is_run_once_and_a_torn_line_is_redone(tmp_path: Path):
     run_dir = tmp_path / "run"
     assert run_benchmark(TINY, run_dir) == 0

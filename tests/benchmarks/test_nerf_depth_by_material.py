@@ -71,6 +71,7 @@ def test_sums_count_each_surface_and_readout():
     assert rows[("all", "transparent", "first-opaque")]["front_share"] == 1.0
 
 
+@pytest.mark.slow
 def test_a_tiny_nerf_variant_is_measured_and_resumes(tmp_path, capsys):
     logged = tmp_path / "logged"
     assert run_benchmark(tiny_config(("gt-depth",), rounds=1), logged) == 0

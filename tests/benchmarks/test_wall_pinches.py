@@ -97,6 +97,7 @@ def test_rows_compare_a_draw_on_its_pinch_states_and_over_its_pool():
 
 
 @pytest.mark.skipif(not RECORDS_FILE.is_file(), reason="no decision benchmark records")
+@pytest.mark.slow
 def test_one_real_pinch_state_decided_again_and_not_twice(tmp_path, capsys):
     logged = next(x for x in read_records(RECORDS_FILE, ["gt-depth"]) if pinches_wall(x))
     args = ["--draws", "gt-depth", "--limit", "1", "--workers", "1", "--out", str(tmp_path)]
