@@ -1,10 +1,13 @@
-"""The manuals in docs/ hold up: every fenced Python block compiles, the runnable ones run as
-written, and every relative link of the README, the manuals and the results index points at a
-file that exists.
+"""The manuals in docs/ and the examples' READMEs (examples/**/*.md) hold up: every fenced
+Python block compiles, the runnable ones run as written, and every relative link of the README,
+the manuals, the examples' and the studies' READMEs and the results index points at a file that
+exists.
 
-A block fenced as ```python runs, in a fresh interpreter in a temporary directory with the
-repository on PYTHONPATH; one fenced as ```python no-run (it needs the user's own images, arrays
-or files) is only compiled. The README's blocks are tested alike in test_readme.py.
+A block fenced as ```python runs, in a fresh interpreter with the repository on PYTHONPATH: a
+manual's in a temporary directory, an example's in the repository root (its paths, such as
+examples/hands/robotiq_2f85.json, are relative to it); one fenced as ```python no-run (it needs
+the user's own images, arrays or files) is only compiled. The README's blocks are tested alike
+in test_readme.py.
 """
 
 from __future__ import annotations
@@ -19,7 +22,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = sorted((ROOT / "docs").glob("*.md"))
-LINKED = [ROOT / "README.md", *DOCS, ROOT / "benchmarks" / "results" / "README.md"]
+EXAMPLES = sorted((ROOT / "examples").glob("**/*.md"))
+LINKED = [ROOT / "README.md", *DOCS, *EXAMPLES]
+LINKED += [
+    ROOT / "benchmarks" / "studies" / "README.md",
+    ROOT / "benchmarks" / "results" / "README.md",
+]
 FENCE = re.compile(r"^```(python[^\n]*)\n(.*?)^```", flags=re.S | re.M)
 RUN_TIMEOUT_S = 600
 
@@ -36,13 +44,14 @@ def runnable(info: str) -> bool:
     return info == "python"
 
 
-def run_block(body: str, cwd: Path) -> subprocess.CompletedProcess:
-    """Run `body` as a script in `cwd` with the repository first on PYTHONPATH."""
-    (cwd / "block.py").write_text(body)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(cwd), str(ROOT)])}
+def run_block(body: str, folder: Path, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run `body` as a script written to `folder`, in the working directory `cwd` (default
+    `folder`), with `folder` and the repository first on PYTHONPATH."""
+    (folder / "block.py").write_text(body)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(folder), str(ROOT)])}
     return subprocess.run(
-        [sys.executable, "block.py"],
-        cwd=cwd,
+        [sys.executable, str(folder / "block.py")],
+        cwd=cwd or folder,
         env=env,
         capture_output=True,
         text=True,
@@ -51,9 +60,11 @@ def run_block(body: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 def _doc_blocks() -> list[tuple[str, int, str, str]]:
+    """(name relative to the repository, block index, info string, body) of every Python block
+    of the manuals and the examples' READMEs."""
     return [
-        (path.name, i, info, body)
-        for path in DOCS
+        (str(path.relative_to(ROOT)), i, info, body)
+        for path in [*DOCS, *EXAMPLES]
         for i, (info, body) in enumerate(python_blocks(path.read_text()))
     ]
 
@@ -64,6 +75,7 @@ DOC_BLOCKS = _doc_blocks()
 def test_the_manuals_hold_python_blocks_that_run():
     assert {"environment.md", "agent.md", "benchmarks.md"} <= {p.name for p in DOCS}
     assert sum(runnable(info) for _, _, info, _ in DOC_BLOCKS) >= 5
+    assert any(n == "examples/hands/README.md" and runnable(i) for n, _, i, _ in DOC_BLOCKS)
 
 
 @pytest.mark.parametrize(
@@ -80,7 +92,7 @@ def test_every_docs_block_compiles(name: str, index: int, info: str, body: str):
     ids=[f"{n}[{i}]" for n, i, info, _ in DOC_BLOCKS if runnable(info)],
 )
 def test_the_runnable_docs_blocks_run(name: str, index: int, body: str, tmp_path: Path):
-    done = run_block(body, tmp_path)
+    done = run_block(body, tmp_path, cwd=ROOT if name.startswith("examples/") else None)
     assert done.returncode == 0, (name, index, done.stderr[-3000:])
 
 
