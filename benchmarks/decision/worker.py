@@ -211,7 +211,7 @@ VERIFIED_FIELDS = (
     "grasp_pose", "width", "score", "num_grasps", "num_points", "outcome", "failure_reason",
     "grasped_object", "kind", "depth_rmse_m",
 )  # fmt: skip
-"""What of a logged decision `--verify` compares with the one made again (not the seconds,
+"""What of a logged decision `verify` compares with the one made again (not the seconds,
 threads or machine)."""
 
 

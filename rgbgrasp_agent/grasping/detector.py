@@ -62,7 +62,7 @@ class GraspDetector(Protocol):
         Args:
             scene: the observation's reconstruction (see the class docstring).
             seed: seeds any sampling; the same inputs and seed must give the same grasps
-                (`--verify` of the decision benchmark replays decisions on it). The agent
+                (`rgbgrasp-decisions verify` replays decisions on it). The agent
                 (`GraspingAgent`) passes its `detect_seed`, 0, on every call, so a detector's
                 own choice for `seed=None` (a random draw, say) never takes effect there.
         """

@@ -197,7 +197,7 @@ def check_policy_records(
                 f"{run_dir}: policy {name!r} is built otherwise than the run's records of it "
                 f"({shown}); run it under another name or in another run directory, or, "
                 "where the change leaves its results as they were (a replay of logged rounds, "
-                f"the decision benchmark's --verify), delete its entry from {path} to record "
+                f"`rgbgrasp-decisions verify`), delete its entry from {path} to record "
                 "this build"
             )
         if added:  # else only settings removed at what the code now always does
