@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import warnings
 
 import gymnasium as gym
@@ -31,6 +32,18 @@ SMALL = dict(image_size=(48, 64), num_views=3, num_objects=2)
 
 def make(env_id: str = "RGBGrasp/Packed-v1", **kwargs) -> gym.Env:
     return gym.make(env_id, **{**SMALL, **kwargs})
+
+
+def test_the_argument_check_defaults_to_what_the_environment_defaults_to():
+    """`check_env_arguments` (what a run checks before its first round) and the constructor
+    list their defaults apart: they must stay the same, or a check would pass for another
+    environment than the one built."""
+    from rgbgrasp_env.clutter_removal_env import check_env_arguments
+
+    checked = inspect.signature(check_env_arguments).parameters
+    built = inspect.signature(ClutterRemovalEnv.__init__).parameters
+    assert set(checked) <= set(built)
+    assert {n: p.default for n, p in checked.items()} == {n: built[n].default for n in checked}
 
 
 @pytest.mark.parametrize("env_id", IDS)

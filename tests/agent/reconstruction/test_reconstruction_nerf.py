@@ -11,47 +11,31 @@ import pytest
 import torch
 
 from rgbgrasp_agent.grasping import make_detector
-from rgbgrasp_agent.nerf import preset, synthetic
-from rgbgrasp_agent.nerf.encodings import HashGridConfig
 from rgbgrasp_agent.policy import GraspingAgent
 from rgbgrasp_agent.reconstruction.nerf import READOUT_OPTIONS, NerfReconstructor
-
-WORKSPACE = ((0.30, -0.15, 0.0), (0.60, 0.15, 0.30))
+from tests.tiny_nerf import TINY_NERF_WORKSPACE, tiny_nerf_config, tiny_nerf_observation
 
 
 @pytest.fixture(scope="module")
 def obs():
-    torch.set_num_threads(min(2, torch.get_num_threads()))
-    h, w = 24, 32
-    k = synthetic.intrinsics(w, h, fov_y_deg=52)
-    poses = synthetic.circle(np.array([0.45, 0.0, 0.0]), 4, 360, radius=0.2, height=0.6)
-    views, _ = synthetic.render_views(synthetic.Scene(), poses, k, h, w)
-    return {"rgb": views.rgb, "cam2world_cv": views.cam2world_cv, "intrinsic_cv": k}
-
-
-def _tiny_config():
-    cfg = preset("rgbgrasp-no-rank")
-    grid = HashGridConfig(num_levels=4, log2_hashmap_size=12, base_resolution=8, max_resolution=32)
-    return dataclasses.replace(
-        cfg,
-        field=dataclasses.replace(cfg.field, grid=grid),
-        trainer=dataclasses.replace(cfg.trainer, rays_per_batch=64),
-    )
+    return tiny_nerf_observation()
 
 
 def test_from_scratch_every_time_and_removed_options_are_refused_by_name(obs):
-    rec = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2)
+    rec = NerfReconstructor(tiny_nerf_config(), TINY_NERF_WORKSPACE, steps=2)
     rec.reconstruct(obs)
     assert len(rec.reconstruct(obs).model.history) == 2
     for option, value in NerfReconstructor.settings_removed.items():
         with pytest.raises(TypeError, match=f"unknown option {option} .*96f0e41"):
-            NerfReconstructor(_tiny_config(), WORKSPACE, **{option: value})
+            NerfReconstructor(tiny_nerf_config(), TINY_NERF_WORKSPACE, **{option: value})
     with pytest.raises(ValueError, match="change_focus_fraction"):
-        NerfReconstructor(_tiny_config(), WORKSPACE, **{"trainer.change_focus_fraction": 0.5})
+        NerfReconstructor(
+            tiny_nerf_config(), TINY_NERF_WORKSPACE, **{"trainer.change_focus_fraction": 0.5}
+        )
 
 
 def test_cloud_and_depth_maps_use_the_chosen_depth_estimate(obs):
-    rec = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2).reconstruct(obs)
+    rec = NerfReconstructor(tiny_nerf_config(), TINY_NERF_WORKSPACE, steps=2).reconstruct(obs)
     assert rec.depth_estimate == "median"
     median = rec.depth_maps(stride=4)[0]
     rec.depth_estimate = "expected"
@@ -69,7 +53,7 @@ def test_cloud_and_depth_maps_use_the_chosen_depth_estimate(obs):
     assert rec.readout("expected")._renders is rec._renders  # rendered once
     for bad in ("mode", "median-or-front"):
         with pytest.raises(ValueError, match="depth_estimate"):
-            NerfReconstructor(_tiny_config(), WORKSPACE, depth_estimate=bad)
+            NerfReconstructor(tiny_nerf_config(), TINY_NERF_WORKSPACE, depth_estimate=bad)
 
 
 def test_featureless_views_give_no_grasp_with_a_reason_and_no_training():
@@ -81,7 +65,7 @@ def test_featureless_views_give_no_grasp_with_a_reason_and_no_training():
     poses[:, :3, 3] = [0.45, 0.0, 0.5]
     k = np.array([[40.0, 0.0, 15.5], [0.0, 40.0, 11.5], [0.0, 0.0, 1.0]])
     black = {"rgb": np.zeros((3, 24, 32, 3), np.uint8), "cam2world_cv": poses, "intrinsic_cv": k}
-    agent = make_agent("rgbgrasp-no-rank", WORKSPACE)
+    agent = make_agent("rgbgrasp-no-rank", TINY_NERF_WORKSPACE)
     plan = agent.decide(black)
     assert plan.action["no_grasp"] == 1 and plan.no_grasp_reason == "featureless_views"
     assert isinstance(plan.reconstruction, NoReconstruction)
@@ -90,10 +74,12 @@ def test_featureless_views_give_no_grasp_with_a_reason_and_no_training():
 
 
 def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, tmp_path):
-    trained = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path)
+    trained = NerfReconstructor(
+        tiny_nerf_config(), TINY_NERF_WORKSPACE, steps=3, fit_cache=tmp_path
+    )
     first = trained.reconstruct(obs)
     assert not first.reused and len(list(tmp_path.glob("*.pt"))) == 1
-    again = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path)
+    again = NerfReconstructor(tiny_nerf_config(), TINY_NERF_WORKSPACE, steps=3, fit_cache=tmp_path)
     second = again.reconstruct(obs)
     assert second.reused
     np.testing.assert_array_equal(second.surface_points(), first.surface_points())
@@ -101,22 +87,26 @@ def test_a_fit_cache_returns_the_same_model_and_marks_the_decision_reused(obs, t
     readout = {"cloud_stride": 2, "depth_estimate": "first-opaque"}
     assert set(readout) < set(READOUT_OPTIONS)
     assert set(READOUT_OPTIONS) <= set(inspect.signature(NerfReconstructor).parameters)
-    read = NerfReconstructor(_tiny_config(), WORKSPACE, steps=3, fit_cache=tmp_path, **readout)
+    read = NerfReconstructor(
+        tiny_nerf_config(), TINY_NERF_WORKSPACE, steps=3, fit_cache=tmp_path, **readout
+    )
     loaded = read.reconstruct(obs)
     assert loaded.reused and loaded.depth_estimate == "first-opaque"
     assert {k: v.shape for k, v in loaded.depth_maps(4).items()} == {
         k: v.shape for k, v in second.depth_maps(4).items()
     }
     # Another step count, or other views, is another fit.
-    other = NerfReconstructor(_tiny_config(), WORKSPACE, steps=2, fit_cache=tmp_path)
+    other = NerfReconstructor(tiny_nerf_config(), TINY_NERF_WORKSPACE, steps=2, fit_cache=tmp_path)
     assert not other.reconstruct(obs).reused
     flipped = {**obs, "rgb": obs["rgb"][:, ::-1].copy()}
     assert not again.reconstruct(flipped).reused
     assert len(list(tmp_path.glob("*.pt"))) == 3
-    agent = GraspingAgent(again, make_detector("antipodal"), WORKSPACE)
+    agent = GraspingAgent(again, make_detector("antipodal"), TINY_NERF_WORKSPACE)
     assert agent.decide(obs).timing["reconstruction_reused"] == 1.0
     fresh = GraspingAgent(
-        NerfReconstructor(_tiny_config(), WORKSPACE, steps=1), make_detector("antipodal"), WORKSPACE
+        NerfReconstructor(tiny_nerf_config(), TINY_NERF_WORKSPACE, steps=1),
+        make_detector("antipodal"),
+        TINY_NERF_WORKSPACE,
     )
     assert "reconstruction_reused" not in fresh.decide(obs).timing
 
@@ -125,7 +115,6 @@ def test_a_fits_key_does_not_depend_on_torch_threads():
     """The shipped prior's depth on the first view enters the key; computed with the process's
     own thread count, its last bits (and the key) changed between one and two threads at this
     image size."""
-    import torch
 
     from rgbgrasp_agent.reconstruction.fit_cache import fit_key
     from rgbgrasp_agent.reconstruction.nerf import load_shipped_prior
@@ -151,7 +140,7 @@ def test_a_fit_made_before_a_setting_existed_keeps_its_key_for_what_it_got():
     before it ran PyTorch's layers and were keyed by a repr without it."""
     from rgbgrasp_agent.reconstruction.fit_cache import config_key_text, fit_key
 
-    cfg = _tiny_config()
+    cfg = tiny_nerf_config()
     torch_layers = dataclasses.replace(cfg, mlp_backend="torch")
     shown = repr(torch_layers)
     before = shown.replace(", mlp_backend='torch'", "")
