@@ -47,7 +47,7 @@ CONFIG_HELP = {
     "image_size": "height and width of the views, pixels",
     "robot": "panda (the arm, IK) | flying (a free hand)",
     "fingers": "franka | gymnasium-robotics",
-    "object_set": "train | test | a folder of meshes",
+    "object_set": "train | test | low | test+low | a folder of meshes",
     "rmse_stride": "depth RMSE over every N-th pixel of a view",
 }
 """One-line help of the `ProtocolConfig` fields that are command-line options; the fields'

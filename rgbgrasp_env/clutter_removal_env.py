@@ -19,11 +19,13 @@ from rgbgrasp_env.depth_sensor import D415Config, simulate_sensor_depth
 from rgbgrasp_env.grasp_execution import GraspExecutionConfig, execute_grasp
 from rgbgrasp_env.materials import MATERIAL_MODES, assign_materials, table_material
 from rgbgrasp_env.objects import (
+    BUILT_IN_OBJECT_SETS,
     MESH_FIT_MODES,
     ObjectMesh,
+    built_in_object_set,
+    is_built_in_object_set,
     load_mesh_folder,
     mesh_files,
-    procedural_object_set,
 )
 from rgbgrasp_env.rendering import ProcessLocalRenderer, RenderedView, ViewRenderer
 from rgbgrasp_env.robot import DEFAULT_FINGERS, FINGER_MODELS, HOME_Q, PandaIK, finger_hand
@@ -206,8 +208,9 @@ class ClutterRemovalEnv(gym.Env):
       before this argument used); `env.unwrapped.hand` is the chosen hand's record, what a
       detector should plan with (`rgbgrasp_env.robot.FINGER_MODELS`);
     - `sensor_depth`: add simulated D415 depth to the observation; `sensor_config`;
-    - `object_set`: "train" | "test" (the procedural split), a folder of .obj/.stl meshes, or
-      a sequence of `ObjectMesh`; `workspace`; `render_mode`: "rgb_array" (overview camera);
+    - `object_set`: "train" | "test" (the procedural splits), "low" (12 flat objects 5 to 20 mm
+      tall: lids, coasters, dominoes), "test+low" (both; `rgbgrasp_env.objects.sets`), a
+      folder of .obj/.stl meshes, or a sequence of `ObjectMesh`; `workspace`; `render_mode`: "rgb_array" (overview camera);
     - `mesh_fit`: how a folder's meshes are scaled: "longest" (default: the longest side
       becomes `mesh_fit_size`, default 6.5 cm, the 8 cm opening less 1.5 cm, so any shape,
       thin and flat ones included, can be grasped across any side and 5 fit a packed scene),
@@ -777,9 +780,8 @@ def check_env_arguments(
         raise ValueError(f"unknown fingers {fingers!r}: use one of {FINGER_MODELS}")
     height, width = image_size
     CameraIntrinsics.from_hfov(width, height, hfov_deg)  # raises for a bad size or field of view
-    if isinstance(object_set, (str, os.PathLike)):
-        if not (isinstance(object_set, str) and object_set in ("train", "test")):
-            mesh_files(object_set)  # the folder and its file names; the meshes load later
+    if isinstance(object_set, (str, os.PathLike)) and not is_built_in_object_set(object_set):
+        mesh_files(object_set)  # the folder and its file names; the meshes load later
     return prepare_trajectory(trajectory, workspace, num_views, trajectory_config)
 
 
@@ -792,13 +794,16 @@ def _resolve_object_set(
     mesh_fit: str,
     mesh_fit_size: float | None,
 ) -> list[ObjectMesh]:
-    if isinstance(object_set, str) and object_set in ("train", "test"):
-        return procedural_object_set(object_set)
+    if is_built_in_object_set(object_set):
+        return built_in_object_set(object_set)
     if isinstance(object_set, (str, os.PathLike)):
         return load_mesh_folder(Path(object_set), target_size=mesh_fit_size, fit=mesh_fit)
     meshes = list(object_set)
     if not meshes or not all(isinstance(m, ObjectMesh) for m in meshes):
-        raise ValueError("object_set must be 'train', 'test', a folder, or ObjectMesh instances")
+        raise ValueError(
+            f"object_set must be one of {sorted(BUILT_IN_OBJECT_SETS)}, a folder, or ObjectMesh "
+            "instances"
+        )
     return meshes
 
 

@@ -205,6 +205,25 @@ def finger_collision_boxes(
     return tuple(boxes)
 
 
+def finger_pad_length(tolerance: float = 0.0002, step: float = 0.0005) -> float:
+    """Length (m) of the real Franka finger's pad, measured on its collision mesh at scale 1:
+    how far back from the tip the inner face stays within `tolerance` of the pad plane (the
+    innermost face), in sections `step` apart along the finger. What `PANDA_HAND.pad_length`
+    holds; behind the pad the face recedes (2.5 mm at the finger's base). The environment's
+    collision boxes put the whole inner face on the pad plane, so a contact behind the pads
+    holds in the simulator where a real finger might not touch: planners keep to the pads."""
+    mesh = trimesh.load(gymnasium_robotics_franka_dir() / "meshes" / "collision" / "finger.stl")
+    z_low, z_tip = mesh.vertices[:, 2].min(), mesh.vertices[:, 2].max()
+    pad_plane = mesh.vertices[:, 1].min()
+    pad_start = z_tip
+    for z in np.arange(z_tip - step, z_low, -step):
+        section = trimesh.intersections.mesh_plane(mesh, [0.0, 0.0, 1.0], [0.0, 0.0, z])
+        if len(section) == 0 or section[..., 1].min() > pad_plane + tolerance:
+            break
+        pad_start = z
+    return float(z_tip - pad_start)
+
+
 def add_tool_frames(
     flange: mujoco.MjsBody, hand: HandGeometry, mount: WristCameraMount = WristCameraMount()
 ) -> None:

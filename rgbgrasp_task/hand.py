@@ -2,16 +2,18 @@
 builds its gripper checks from and the grasp detectors plan with.
 
 The TCP frame is the grasp frame (`rgbgrasp_task.grasp`): origin between the fingertip pads'
-centres, z along the approach, y along the closing direction. `PANDA_HAND` holds the Franka
-Hand's numbers: an 80 mm stroke (0 to 40 mm per finger), the TCP 103.4 mm from the flange
-(Franka's default flange-to-EE transform), and extents measured on the hand and finger meshes
-that gymnasium-robotics ships (`kitchen_franka/franka_assets/meshes/collision/{hand,finger}.stl`)
-at their real size: hand casing 63 x 204 x 92 mm (x, y, z), fingers 21 mm wide (x), up to 26 mm
-thick (y), 54 mm long, their bases 58.4 mm below the flange, so the pads' tips are 8.8 mm beyond
-the TCP and the casing's front face is 37.4 mm behind it. This project's MuJoCo environment
+centres, z along the approach, y along the closing direction. `PANDA_HAND` holds the Franka Hand's
+numbers: an 80 mm stroke (0 to 40 mm per finger), the TCP 103.4 mm from the flange (Franka's default
+flange-to-EE transform), and extents measured on the hand and finger meshes that gymnasium-robotics
+ships (`kitchen_franka/franka_assets/meshes/collision/{hand,finger}.stl`) at their real size: hand
+casing 63 x 204 x 92 mm (x, y, z), fingers 21 mm wide (x), up to 26 mm thick (y), 54 mm long, their
+bases 58.4 mm below the flange, so the pads' tips are 8.8 mm beyond the TCP and the casing's front
+face is 37.4 mm behind it; the pad (the flat inner face the fingers close with) runs 18.5 mm back
+from the tip, and the inner face recedes behind it, 2.5 mm at the finger's base
+(`rgbgrasp_env.robot.finger_pad_length` measures it on the mesh). This project's MuJoCo environment
 builds this hand by default (`fingers="franka"`: the finger meshes at their real size, collision
-boxes fitted to them); `SIMULATED_PANDA_HAND` is the hand it builds with gymnasium-robotics'
-fingers as shipped (`fingers="gymnasium-robotics"`), which runs logged before that option used.
+boxes fitted to them); `SIMULATED_PANDA_HAND` is the hand it builds with gymnasium-robotics' fingers
+as shipped (`fingers="gymnasium-robotics"`), which runs logged before that option used.
 `rgbgrasp_env.robot.FINGER_HANDS` maps each finger model to its record.
 
 Another hand is a `HandGeometry` of its own numbers; `load_hand` reads one from a name in
@@ -60,6 +62,10 @@ class HandGeometry:
     tcp_z_in_flange: float = 0.2104
     """TCP position along the Panda's link7 z axis (the flange sits 0.107 m along it): where a
     simulator or a robot puts the TCP frame on the arm."""
+    pad_length: float = 0.0185
+    """Length of the pads, the fingers' gripping surface, from the tips back along z: the
+    contacts of a grasp lie between `tip_z - pad_length` and `tip_z`. A low object is held
+    on the pads' last millimetres while the tips stay clear of the table."""
 
     @property
     def finger_length(self) -> float:
@@ -73,6 +79,13 @@ class HandGeometry:
             raise ValueError("need palm_z < 0 < tip_z: the TCP lies between the finger ends")
         if self.palm_width < self.max_width + 2 * self.finger_thickness:
             raise ValueError("the palm must span both open fingers")
+        if not 0.0 < self.pad_length <= self.finger_length + 1e-12:
+            raise ValueError("need 0 < pad_length <= tip_z - palm_z: the pads are on the fingers")
+
+    @property
+    def pad_z(self) -> float:
+        """z of the pads' back end: contacts lie between it and `tip_z`."""
+        return self.tip_z - self.pad_length
 
 
 PANDA_HAND = HandGeometry()
@@ -87,10 +100,11 @@ SIMULATED_PANDA_HAND = HandGeometry(
     palm_width=0.208,
     palm_length=0.092,
     tcp_z_in_flange=0.22,
+    pad_length=0.032,
 )
 """The Panda hand of gymnasium-robotics' model as shipped, whose finger meshes are scaled 1.75x
-along and across the finger (longer and broader fingers; measured on the model, not taken from
-the datasheet), with the TCP where the environment puts it for them: the hand of
+along and across the finger (longer and broader fingers, the pad 1.75 x 18.5 mm; measured on the
+model, not taken from the datasheet), with the TCP where the environment puts it for them: the hand of
 `fingers="gymnasium-robotics"` and of every run logged before that option."""
 
 

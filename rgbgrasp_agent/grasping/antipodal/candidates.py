@@ -113,14 +113,44 @@ def tcp_offsets(
     depths: np.ndarray,
     floor_z: float,
     hand: HandGeometry,
-) -> np.ndarray:
+    lowest_z: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """(R, len(depths) + 1) TCP offsets (m) behind each of the (R, 3) contacts along its (R, 3)
-    approach: the fixed `depths`, then the deepest the table allows, fingertips just above it
-    (low objects fit in the pads only there, between two fixed depths)."""
-    tips_low = floor_z + 0.002
-    deepest = (tips_low - contact[:, 2]) / np.minimum(approach[:, 2], -1e-6) - hand.tip_z
-    deepest = np.clip(deepest, depths.min(), depths.max())
-    return np.concatenate([np.tile(depths, (len(contact), 1)), deepest[:, None]], axis=1)
+    approach, and (R,) whether the last one holds the hand at its floor.
+
+    The fixed `depths` come first, then the deepest the table allows (low objects fit in the
+    pads only there, between two fixed depths): with `lowest_z` (R,), the world z of the
+    hand's lowest point relative to its TCP (`lowest_point_offsets`), that point goes on
+    `floor_z`, the contact between the fingertips and the casing; without it (the former
+    rule), the fingertips' centre goes 2 mm above it, within the fixed depths' range."""
+    down = np.minimum(approach[:, 2], -1e-6)
+    if lowest_z is None:
+        deepest = (floor_z + 0.002 - contact[:, 2]) / down - hand.tip_z
+        clipped = np.clip(deepest, depths.min(), depths.max())
+    else:
+        # The TCP's height that puts the lowest point on the floor, a hair above for rounding;
+        # the contact anywhere between the fingertips and the casing (the top of a low object
+        # lies between the tips and the fixed depths' first contact).
+        deepest = (floor_z + 1e-5 - lowest_z - contact[:, 2]) / down
+        clipped = np.clip(deepest, -hand.tip_z, -hand.palm_z)
+    at_floor = (lowest_z is not None) & (clipped == deepest)
+    offsets = np.concatenate([np.tile(depths, (len(contact), 1)), clipped[:, None]], axis=1)
+    return offsets, at_floor
+
+
+def lowest_point_offsets(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, hand: HandGeometry
+) -> np.ndarray:
+    """(R,) world z, relative to the TCP, of the lowest point of the hand with TCP axes `x`,
+    `y`, `z` (R, 3) and its fingers at their widest: the lowest corner of the fingertips' and
+    the casing's boxes (the same corners `corner_heights` checks, at any opening no lower)."""
+    tip_y = 0.5 * hand.max_width + hand.finger_thickness
+    tips = hand.tip_z * z[:, 2] - 0.5 * hand.finger_width * np.abs(x[:, 2])
+    tips = tips - tip_y * np.abs(y[:, 2])
+    casing = np.minimum(hand.palm_z * z[:, 2], (hand.palm_z - hand.palm_length) * z[:, 2])
+    casing = casing - 0.5 * hand.palm_thickness * np.abs(x[:, 2])
+    casing = casing - 0.5 * hand.palm_width * np.abs(y[:, 2])
+    return np.minimum(tips, casing)
 
 
 @dataclass(frozen=True)
@@ -197,15 +227,20 @@ class Candidates:
 
 
 def at_depths(
-    rays: Rays, depths: np.ndarray, floor_z: float, hand: HandGeometry
-) -> tuple[Candidates, np.ndarray]:
-    """The rays at every TCP depth (`tcp_offsets`), and the ray of each candidate."""
+    rays: Rays, depths: np.ndarray, floor_z: float, hand: HandGeometry, on_pads: bool
+) -> tuple[Candidates, np.ndarray, np.ndarray]:
+    """The rays at every TCP depth (`tcp_offsets`; `on_pads`: the deepest by the hand's lowest
+    point), the ray of each candidate, and whether each holds the hand at its floor."""
     r = rays
-    offsets = tcp_offsets(r.contact, r.z, depths, floor_z, hand)
+    lowest = lowest_point_offsets(r.x, r.y, r.z, hand) if on_pads else None
+    offsets, ray_at_floor = tcp_offsets(r.contact, r.z, depths, floor_z, hand, lowest)
     n_rays, n_depths = offsets.shape
+    at_floor = np.zeros((n_rays, n_depths), dtype=bool)
+    at_floor[:, -1] = ray_at_floor
     ray = np.repeat(np.arange(n_rays), n_depths)
     z = r.z[ray]
     tcp = r.contact[ray] + offsets.reshape(-1)[:, None] * z
     c_depth = np.einsum("ij,ij->i", tcp, z)
     plane = (w[ray] for w in (r.cu, r.cv, r.yu, r.yv, r.xu, r.xv))
-    return Candidates(tcp, z, r.y[ray], r.x[ray], r.di[ray], c_depth, *plane), ray
+    candidates = Candidates(tcp, z, r.y[ray], r.x[ray], r.di[ray], c_depth, *plane)
+    return candidates, ray, at_floor.reshape(-1)

@@ -15,6 +15,7 @@ class AntipodalDetectorConfig:
     settings_before_they_existed: ClassVar[dict[str, Any]] = {
         "min_chord_estimated": 0.0,
         "retry_contacts": 0,
+        "plan_on_pads": False,
     }
     """What the code did before these settings existed, where their default does otherwise: a
     run recorded before (`rgbgrasp_task.config_record`) is not resumed with the new default."""
@@ -100,7 +101,21 @@ class AntipodalDetectorConfig:
     `benchmarks/results/wall_pinches.md`."""
     min_depth: float = 0.01
     """Least reach of the fingertips past the first material between them: a pinch of a rim's
-    top few millimetres slips."""
+    top few millimetres slips. A hand at its floor reaches as deep as it can (see
+    `plan_on_pads`)."""
+    plan_on_pads: bool = True
+    """Plan with the hand as it is, for low objects (lids, coasters, dominoes) as well: every
+    ray's deepest candidate puts the hand's lowest point (any corner of the fingertips or the
+    casing, the fingers at their widest) on the floor, `table_clearance` above the table, so a
+    tilted approach goes as low as a straight one; a candidate there is deep enough when its
+    tips reach `min_depth_at_floor` past the material, since no hand goes deeper; contacts are
+    judged on the pads (`HandGeometry.pad_length`), not on the whole finger. False: the
+    detector before 2026-12-25: the deepest candidate puts the contact's column of the tips
+    2 mm above the floor, `min_depth` everywhere, contacts anywhere between the first material
+    and the tips; it grasps nothing lower than about 15 mm (`benchmarks/results/low_objects.md`)."""
+    min_depth_at_floor: float = 0.002
+    """Least reach of the fingertips past the first material for a hand at its floor
+    (`plan_on_pads`): the pads then hold all of a low object's side above the floor."""
     friction_cone: float = 35.0
     """Largest angle between a contact normal and the closing axis (friction coefficient 0.7)."""
     min_antipodal: float = 0.3

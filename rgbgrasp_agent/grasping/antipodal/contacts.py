@@ -31,7 +31,8 @@ def antipodal_quality(
     `min_antipodal`.
 
     Normals are sampled over each pad: across its breadth, and along the approach between the
-    first material of the run's outermost column and the fingertips. The rim itself is left
+    first material of the run's outermost column (or the pad's back end, when that is nearer
+    the tips and `plan_on_pads`) and the fingertips. The rim itself is left
     out: its normals blend the top and the side, and a side the cameras missed leaves only the
     rim, which then counts as no evidence (scored low) rather than as a bad contact. A corner
     shows both its faces.
@@ -42,15 +43,21 @@ def antipodal_quality(
     cos_cone = np.cos(np.deg2rad(cfg.friction_cone))
     ok = np.ones(len(position), dtype=bool)
     quality, evidence = [], []
+    back = hand.pad_z if cfg.plan_on_pads else hand.palm_z  # where contacts may lie
+    # A pinch shallower than `min_depth` (a low object, the hand at its floor) touches a band
+    # of side too thin for the normals' neighbourhoods, which blend in the top face: there the
+    # normals are read across the approach only, their tilt along it left to the silhouette.
+    shallow = hand.tip_z - c.material_front < cfg.min_depth
+    flat = np.where((shallow & cfg.plan_on_pads)[:, None], z, 0.0)
     for side, sign in enumerate((-1.0, 1.0)):
-        start = np.minimum(np.maximum(c.edge_front[:, side], hand.palm_z), hand.tip_z)
+        start = np.minimum(np.maximum(c.edge_front[:, side], back), hand.tip_z)
         base = position + (sign * (0.5 * c.width - c.clearance))[:, None] * y
         samples = []
         for across in (-0.4, 0.0, 0.4):
             for along in (0.4, 0.8):
                 level = start + along * (hand.tip_z - start)
                 contact = base + level[:, None] * z + across * hand.finger_width * x
-                samples.append(_normal_alignment(contact, y, cloud, cfg.contact_radius))
+                samples.append(_normal_alignment(contact, y, cloud, cfg.contact_radius, flat))
         samples = np.concatenate(samples, axis=1)  # (N, 24), NaN where no point
         count = np.isfinite(samples).sum(axis=1)
         # A high quantile, not the mean: near an edge PCA blends the two faces' normals, and
@@ -74,14 +81,19 @@ def antipodal_quality(
 
 
 def _normal_alignment(
-    contact: np.ndarray, y: np.ndarray, cloud: ObjectCloud, radius: float
+    contact: np.ndarray, y: np.ndarray, cloud: ObjectCloud, radius: float, flat: np.ndarray
 ) -> np.ndarray:
     """(N, 4) |cos| between the closing axes `y` (N, 3) and the normals of the 4 points
-    nearest each of the (N, 3) `contact`s within `radius`; NaN where there is none."""
+    nearest each of the (N, 3) `contact`s within `radius`; NaN where there is none. Where a
+    row of `flat` (N, 3) is a unit vector (the approach), the normals' component along it is
+    dropped first; zero rows leave the normals as they are."""
     dist, nbr = cloud.tree.query(contact, k=4, distance_upper_bound=radius)
     found = np.isfinite(dist)
-    align = np.abs(np.einsum("nkj,nj->nk", cloud.normals(np.where(found, nbr, 0)), y))
-    return np.where(found, align, np.nan)
+    normals = cloud.normals(np.where(found, nbr, 0))  # (N, 4, 3)
+    normals = normals - np.einsum("nkj,nj->nk", normals, flat)[:, :, None] * flat[:, None, :]
+    length = np.linalg.norm(normals, axis=2)
+    align = np.abs(np.einsum("nkj,nj->nk", normals, y)) / np.maximum(length, 1e-9)
+    return np.where(found & (length > 1e-6), align, np.nan)
 
 
 def silhouette_alignment(

@@ -6,7 +6,8 @@ Then it is tried at every TCP depth. Per candidate, the run of occupied cells th
 contact is the object between the fingers: it sets the opening width and re-centres the TCP.
 A candidate is dropped when the run is wider than the hand, when the columns the fingers sweep
 through on the way in hold material in front of the fingertips, when the fingertips reach less
-than `min_depth` past the run's first material, when a corner of the hand goes below the table,
+than `min_depth` past the run's first material (`min_depth_at_floor` for a hand as low as
+the table allows), when a corner of the hand goes below the table,
 when the casing's footprint holds material in front of its face, or when the contacts fall
 outside the friction cone (`contacts.py`). Survivors are scored. Frames: world, metres; map
 reads are in cells of the maps' planes.
@@ -109,7 +110,9 @@ def evaluate_batch(
     cfg, hand, grid = context.config, context.hand, context.grid
     rays = Rays.on_maps(contact, di, closing, context.maps)
     ray_front, ray_unseen = read_profiles(rays, context.maps, grid, context.judge_unseen)
-    c, ray = at_depths(rays, context.depths, context.cloud.floor_z, hand)
+    c, ray, at_floor = at_depths(
+        rays, context.depths, context.cloud.floor_z, hand, cfg.plan_on_pads
+    )
     front = tcp_relative(ray_front, ray, c)
     occupied = front < hand.tip_z
     runs = find_runs(occupied, grid, hand, cfg)
@@ -119,7 +122,8 @@ def evaluate_batch(
     ok &= fingers_free(c, runs, occupied | ray_unseen[ray], grid, hand)
     tally(counts, "fingers free", ok)
     c = measure_run(c, runs, front, occupied, grid, hand)
-    ok &= hand.tip_z - c.material_front >= cfg.min_depth
+    reach = hand.tip_z - c.material_front
+    ok &= (reach >= cfg.min_depth) | (at_floor & (reach >= cfg.min_depth_at_floor))
     tally(counts, "deep enough", ok)
     c = c.take(ok)
     if len(c) == 0:
