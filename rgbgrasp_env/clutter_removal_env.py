@@ -210,7 +210,8 @@ class ClutterRemovalEnv(gym.Env):
     - `sensor_depth`: add simulated D415 depth to the observation; `sensor_config`;
     - `object_set`: "train" | "test" (the procedural splits), "low" (12 flat objects 5 to 20 mm
       tall: lids, coasters, dominoes), "test+low" (both; `rgbgrasp_env.objects.sets`), a
-      folder of .obj/.stl meshes, or a sequence of `ObjectMesh`; `workspace`; `render_mode`: "rgb_array" (overview camera);
+      folder of .obj/.stl meshes, or a sequence of `ObjectMesh`; `workspace`; `render_mode`:
+      "rgb_array" (overview camera);
     - `mesh_fit`: how a folder's meshes are scaled: "longest" (default: the longest side
       becomes `mesh_fit_size`, default 6.5 cm, the 8 cm opening less 1.5 cm, so any shape,
       thin and flat ones included, can be grasped across any side and 5 fit a packed scene),

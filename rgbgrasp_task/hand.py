@@ -104,8 +104,8 @@ SIMULATED_PANDA_HAND = HandGeometry(
 )
 """The Panda hand of gymnasium-robotics' model as shipped, whose finger meshes are scaled 1.75x
 along and across the finger (longer and broader fingers, the pad 1.75 x 18.5 mm; measured on the
-model, not taken from the datasheet), with the TCP where the environment puts it for them: the hand of
-`fingers="gymnasium-robotics"` and of every run logged before that option."""
+model, not taken from the datasheet), with the TCP where the environment puts it for them: the hand
+of `fingers="gymnasium-robotics"` and of every run logged before that option."""
 
 
 HANDS: dict[str, HandGeometry] = {"panda": PANDA_HAND, "simulated": SIMULATED_PANDA_HAND}
