@@ -31,8 +31,11 @@ class OracleConfig:
     yaw_step_deg: float = 7.5
     grasp_depth: float = 0.03
     """How far below the object's top the TCP goes (m), limited by the table clearance."""
-    table_clearance: float = 0.006
-    """Smallest height of the fingertips above the table (m)."""
+    table_clearance: float = 0.003
+    """Smallest height of the fingertips above the table (m): the antipodal detector's
+    `table_clearance`, so that low objects (the "low" set, 5 to 20 mm tall) are pinched on the
+    pads' last millimetres (6 mm until 2026-12-25, which left nothing to hold of an object
+    lower than that and fewer than 3 mm of one lower than 9 mm)."""
     width_margin: float = 0.015
     """Opening added to the measured width (m)."""
     surface_samples: int = 3000
@@ -64,13 +67,15 @@ def top_down_grasp(
     hand: HandGeometry = FINGER_HANDS[DEFAULT_FINGERS],
 ) -> OracleGrasp | None:
     """The oracle's grasp of object i with `hand` (the environment's, `env.unwrapped.hand`), or
-    None when no direction fits the hand."""
+    None when no direction fits the hand or the object is lower than the fingertips may go."""
     points = object_surface_points(world, i, config.surface_samples)
     top = float(points[:, 2].max())
     table_top_z = 0.0  # the world frame's convention
     tcp_z = max(top - config.grasp_depth, table_top_z + hand.tip_z + config.table_clearance)
     # Only what lies between the fingertips' and palm's heights matters for the width.
     band_z = points[(points[:, 2] > tcp_z - hand.tip_z) & (points[:, 2] < top + 0.001)]
+    if not len(band_z):
+        return None  # the object lies wholly below the lowest the fingertips may go
     centre_xy = 0.5 * (band_z[:, :2].min(0) + band_z[:, :2].max(0))
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     for yaw in np.radians(np.arange(0.0, 180.0, config.yaw_step_deg)):

@@ -4,9 +4,11 @@
         [--fingers franka ...]
 
 Each seed places one object of the procedural test split (packed placement: upright, then
-settled) and executes the oracle's grasp (`rgbgrasp_env.oracle_grasps.top_down_grasp`: from the
-true mesh and pose, straight down, across the narrowest direction that fits the hand of the
-chosen `--fingers`, `rgbgrasp_env.robot.FINGER_MODELS`).
+settled), or of another built-in set (`--object-set low`: the low objects; its table goes to
+`results/oracle_grasps_low.*`), and executes the oracle's grasp
+(`rgbgrasp_env.oracle_grasps.top_down_grasp`: from the true mesh and pose, straight down, across
+the narrowest direction that fits the hand of the chosen `--fingers`,
+`rgbgrasp_env.robot.FINGER_MODELS`).
 Writes `results/oracle_grasps.{json,md}` with one row per finger model and material mode.
 """
 
@@ -20,7 +22,7 @@ import numpy as np
 
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks.results_file import write_results
-from rgbgrasp_env.oracle_grasps import TopDownOracle
+from rgbgrasp_env.oracle_grasps import OracleConfig, TopDownOracle
 from rgbgrasp_env.protocol.round_loop import play_round
 from rgbgrasp_env.robot import DEFAULT_FINGERS, FINGER_MODELS
 
@@ -39,7 +41,15 @@ class OneGrasp:
         return False
 
 
-def run(materials: str, seeds: int, robot: str, fingers: str = DEFAULT_FINGERS) -> dict:
+def run(
+    materials: str,
+    seeds: int,
+    robot: str,
+    fingers: str = DEFAULT_FINGERS,
+    object_set: str = "test",
+    config: OracleConfig = OracleConfig(),
+) -> dict:
+    """The oracle's row on `seeds` isolated objects of `object_set` (a built-in set's name)."""
     env = gym.make(
         "RGBGrasp/Packed-v1",
         materials=materials,
@@ -47,8 +57,9 @@ def run(materials: str, seeds: int, robot: str, fingers: str = DEFAULT_FINGERS) 
         num_views=1,
         robot=robot,
         fingers=fingers,
+        object_set=object_set,
     )
-    oracle = TopDownOracle(env)
+    oracle = TopDownOracle(env, config)
     successes, reasons = 0, collections.Counter()
     for seed in range(seeds):
         observer = OneGrasp(env)
@@ -63,7 +74,8 @@ def run(materials: str, seeds: int, robot: str, fingers: str = DEFAULT_FINGERS) 
         print(f"{materials} seed {seed}: {mesh.name} -> {step.reward:g}", flush=True)
     env.close()
     return {
-        "objects": "test-split isolated",
+        "objects": "test-split isolated" if object_set == "test" else f"{object_set}-set isolated",
+        "table_clearance_m": config.table_clearance,
         "materials": materials,
         "robot": robot,
         "fingers": fingers,
@@ -79,6 +91,9 @@ def main() -> None:
     parser.add_argument("--robot", default="panda", choices=["panda", "flying"])
     parser.add_argument("--materials", nargs="+", default=["diffuse"])
     parser.add_argument(
+        "--object-set", default="test", help="a built-in set: train | test | low | test+low"
+    )
+    parser.add_argument(
         "--fingers",
         nargs="+",
         default=[DEFAULT_FINGERS],
@@ -87,10 +102,15 @@ def main() -> None:
         "both (a row each)",
     )
     args = parser.parse_args()
-    rows = [run(m, args.seeds, args.robot, f) for f in args.fingers for m in args.materials]
+    rows = [
+        run(m, args.seeds, args.robot, f, args.object_set)
+        for f in args.fingers
+        for m in args.materials
+    ]
     for row in rows:
         print(row)
-    write_results("oracle_grasps", rows, "Oracle grasps on isolated test-split objects")
+    name = "oracle_grasps" if args.object_set == "test" else f"oracle_grasps_{args.object_set}"
+    write_results(name, rows, f"Oracle grasps on isolated {args.object_set}-set objects")
 
 
 if __name__ == "__main__":
