@@ -29,6 +29,21 @@ def test_real_panda_numbers_and_validation():
         HandGeometry(tip_z=-0.01)
     with pytest.raises(ValueError):
         HandGeometry(palm_width=0.1)
+    with pytest.raises(ValueError, match="pad_length"):
+        HandGeometry(pad_length=0.05)  # longer than the 46.2 mm fingers
+    with pytest.raises(ValueError, match="pad_length"):
+        HandGeometry(pad_length=0.0)
+
+
+def test_the_pads_are_where_the_finger_mesh_has_them():
+    """The pad: the part of the real finger's inner face on its innermost plane, from the tip
+    back; behind it the face recedes, and a real finger would not touch there."""
+    from rgbgrasp_env.robot import finger_pad_length
+
+    assert finger_pad_length() == pytest.approx(PANDA_HAND.pad_length, abs=5e-4)
+    assert PANDA_HAND.pad_z == pytest.approx(PANDA_HAND.tip_z - 0.0185)
+    assert PANDA_HAND.palm_z < PANDA_HAND.pad_z < 0.0  # the pads end behind the TCP
+    assert SIMULATED_PANDA_HAND.pad_length == pytest.approx(1.75 * 0.0185, abs=5e-4)
 
 
 def _fields(hand: HandGeometry) -> dict[str, float]:

@@ -107,8 +107,9 @@ class AntipodalDetectorConfig:
     """Plan with the hand as it is, for low objects (lids, coasters, dominoes) as well: every
     ray's deepest candidate puts the hand's lowest point (any corner of the fingertips or the
     casing, the fingers at their widest) on the floor, `table_clearance` above the table, so a
-    tilted approach goes as low as a straight one; a candidate there is deep enough when its
-    tips reach `min_depth_at_floor` past the material, since no hand goes deeper; contacts are
+    tilted approach goes as low as a straight one; a candidate there whose fingertips are
+    within `min_depth` of the floor is deep enough when they reach `min_depth_at_floor` past
+    the material, since no hand goes deeper; contacts are
     judged on the pads (`HandGeometry.pad_length`), not on the whole finger. False: the
     detector before 2026-12-25: the deepest candidate puts the contact's column of the tips
     2 mm above the floor, `min_depth` everywhere, contacts anywhere between the first material

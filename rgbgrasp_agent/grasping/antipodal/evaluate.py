@@ -123,7 +123,8 @@ def evaluate_batch(
     tally(counts, "fingers free", ok)
     c = measure_run(c, runs, front, occupied, grid, hand)
     reach = hand.tip_z - c.material_front
-    ok &= (reach >= cfg.min_depth) | (at_floor & (reach >= cfg.min_depth_at_floor))
+    low = at_floor & tips_near_floor(c, context.cloud.floor_z, cfg.min_depth, hand)
+    ok &= (reach >= cfg.min_depth) | (low & (reach >= cfg.min_depth_at_floor))
     tally(counts, "deep enough", ok)
     c = c.take(ok)
     if len(c) == 0:
@@ -241,6 +242,16 @@ def measure_run(
         edge_front=edge_front,
         support=support,
     )
+
+
+def tips_near_floor(c: Candidates, floor_z: float, height: float, hand: HandGeometry) -> np.ndarray:
+    """Mask: both fingertips' centres of candidates `c` (opened, `open_fingers`) lie at most
+    `height` above `floor_z`. A hand at its floor is short of `min_depth` past the material
+    because of the table only when its pads are down there (a low object), not when a corner
+    of its casing is (a tilted pinch of a tall object's top edge)."""
+    centre_z = c.tcp[:, 2] + c.shift * c.y[:, 2] + hand.tip_z * c.z[:, 2]
+    highest = centre_z + 0.5 * c.width * np.abs(c.y[:, 2])
+    return highest - floor_z <= height
 
 
 def corner_heights(c: Candidates, hand: HandGeometry) -> np.ndarray:

@@ -65,3 +65,31 @@ def test_the_lowest_point_is_the_lowest_corner_the_table_check_reads(hand):
     )  # fmt: skip
     expected = corner_heights(c, hand).min(axis=1)
     np.testing.assert_allclose(lowest_point_offsets(x, y, z, hand), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [1, 4])  # a 6.1 mm disc, an 8.7 mm tile
+def test_a_grasp_the_detector_accepts_on_a_low_object_is_free_and_holds(seed):
+    """With true depth: the grasp is collision-free by the exact hand check against the true
+    surfaces, and the environment's Franka hand lifts the object with it."""
+    import gymnasium as gym
+
+    import rgbgrasp_env  # noqa: F401
+    from rgbgrasp_agent.policy import make_agent
+    from rgbgrasp_env.oracle_grasps import object_surface_points
+
+    env = gym.make("RGBGrasp/Packed-v1", object_set="low", num_objects=1, materials="diffuse",
+                   image_size=(120, 160))  # fmt: skip
+    obs, info = env.reset(seed=seed)
+    hand, world = env.unwrapped.hand, env.unwrapped.world
+    assert world.objects[0].mesh.extents[2] < 0.009
+    agent = make_agent("gt-depth", env.unwrapped.workspace, hand=hand)
+    plan = agent.decide(obs, info)
+    assert plan.grasp is not None, agent.detector.last_counts
+    surface = object_surface_points(world, 0, 4000)
+    pregrasp = env.unwrapped.grasp_config.pregrasp_distance
+    assert not in_collision(surface, plan.grasp, table_z=0.0, hand=hand, sweep=pregrasp)
+    tips_z = plan.grasp.position[2] + hand.tip_z * plan.grasp.approach[2]
+    assert tips_z < surface[:, 2].max() - 0.002  # the pads reach down the object's side
+    _, reward, _, _, step_info = env.step(plan.action)
+    assert reward == 1.0, step_info.get("failure_reason")
+    env.close()
