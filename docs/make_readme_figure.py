@@ -5,6 +5,10 @@ received, the same grasp drawn on each.
 
     python docs/make_readme_figure.py [--seed 0] [--out docs/readme_env_grasp.png]
 
+With `--object-set low --scene packed --num-objects 3 --wrist-views-only` it draws a low
+object's grasp on the two wrist views alone, at their size
+(`benchmarks/results/low_object_grasp.png`, the picture of `benchmarks/results/low_objects.md`).
+
 The grasp is drawn, not executed: the scene is the one `reset(seed)` builds. The overview
 camera's pose comes from the MuJoCo model (it looks along its -z axis with y up) and becomes an
 OpenCV camera-to-world pose with `rgbgrasp_task.frames.cv_from_gl`, its intrinsics from its
@@ -47,9 +51,22 @@ def overview_camera(env: gym.Env, height: int, width: int) -> tuple[np.ndarray, 
     return cv_from_gl(T_world_gl), K
 
 
-def make_figure(seed: int) -> np.ndarray:
-    """The picture as an (H, W, 3) uint8 RGB image."""
-    env = gym.make("RGBGrasp/Pile-v1", materials="mixed", render_mode="rgb_array")
+def make_figure(
+    seed: int,
+    scene: str = "pile",
+    object_set: str = "test",
+    num_objects: int = 5,
+    wrist_views_only: bool = False,
+) -> np.ndarray:
+    """The picture as an (H, W, 3) uint8 RGB image (the two wrist views side by side, at
+    their size, with `wrist_views_only`)."""
+    env = gym.make(
+        f"RGBGrasp/{scene.capitalize()}-v1",
+        materials="mixed",
+        render_mode="rgb_array",
+        object_set=object_set,
+        num_objects=num_objects,
+    )
     try:
         workspace, hand = env.unwrapped.workspace, env.unwrapped.hand
         agent = make_agent("gt-depth", workspace, hand=hand)
@@ -72,6 +89,8 @@ def make_figure(seed: int) -> np.ndarray:
         )
     finally:
         env.close()
+    if wrist_views_only:
+        return views
     # The two wrist views stacked, scaled to the overview's height.
     half = views.shape[1] // 2
     right = np.concatenate([views[:, :half], views[:, half:]], axis=0)
@@ -90,8 +109,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seed", type=int, default=0, help="scene seed (%(default)s)")
     parser.add_argument("--out", type=Path, default=OUT, help="PNG to write (%(default)s)")
+    parser.add_argument("--scene", default="pile", choices=["pile", "packed"])
+    parser.add_argument("--object-set", default="test", help="a built-in set (%(default)s)")
+    parser.add_argument("--num-objects", type=int, default=5, help="(%(default)s)")
+    parser.add_argument("--wrist-views-only", action="store_true", help="no overview camera")
     args = parser.parse_args()
-    figure = make_figure(args.seed)
+    figure = make_figure(
+        args.seed, args.scene, args.object_set, args.num_objects, args.wrist_views_only
+    )
     cv2.imwrite(str(args.out), cv2.cvtColor(figure, cv2.COLOR_RGB2BGR))
     print(f"wrote {args.out} ({figure.shape[1]} x {figure.shape[0]} px)")
 
