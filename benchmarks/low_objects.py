@@ -136,7 +136,8 @@ def rounds_rows(run_dir: Path, detector: str, placed: dict) -> list[dict]:
         removed, objects = [r["removed"] for r in cell], [r["objects"] for r in cell]
         rows.append(
             {
-                "method": cell[0]["method"],
+                "method": cell[0]["policy"],
+                "variant": cell[0]["method"],
                 "detector": detector,
                 "hand": config["fingers"],
                 "object_set": config["object_set"],

@@ -30,7 +30,9 @@ def _elsewhere(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
 
 
-PLAN_ON_PADS_CHANGE = "detector.config.plan_on_pads: (absent: false before the setting existed) -> true"
+PLAN_ON_PADS_CHANGE = (
+    "detector.config.plan_on_pads: (absent: false before the setting existed) -> true"
+)
 """The one difference of a logged default variant's record from today's: the detector plans
 on the pads since 2026-12-25."""
 
