@@ -16,7 +16,7 @@ import trimesh
 
 from rgbgrasp_env.objects.geometry import _hull
 from rgbgrasp_env.objects.mesh import ObjectMesh, _finish
-from rgbgrasp_env.objects.procedural import DENSITY_RANGE_KG_M3, Shape, _revolved
+from rgbgrasp_env.objects.procedural import DENSITY_RANGE_KG_M3, Shape, _cylinder
 
 LOW_FAMILIES: tuple[str, ...] = ("flat_box", "disc", "tile", "flat_irregular")
 """The low object families, in the order their seeds are derived."""
@@ -44,12 +44,7 @@ def _make_disc(rng: np.random.Generator) -> Shape:
     radius = rng.uniform(0.015, 0.035)
     height = rng.uniform(0.005, 0.015)
     bevel = min(rng.uniform(0.0005, 0.0015), 0.2 * height) if rng.random() < 0.5 else 0.0
-    if bevel > 0.0:
-        outer = [(radius - bevel, 0.0), (radius, bevel), (radius, height - bevel)]
-        outer.append((radius - bevel, height))
-    else:
-        outer = [(radius, 0.0), (radius, height)]
-    solid = _revolved([(0.0, 0.0), *outer, (0.0, height)], sections=40)
+    solid = _cylinder(radius, height, bevel)
     return solid, [solid.convex_hull]
 
 

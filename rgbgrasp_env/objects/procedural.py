@@ -107,10 +107,8 @@ def _make_box(rng: np.random.Generator) -> Shape:
     return box, [box.copy()]
 
 
-def _make_cylinder(rng: np.random.Generator) -> Shape:
-    radius = rng.uniform(0.0125, 0.035)
-    height = rng.uniform(0.04, 0.14)
-    bevel = rng.uniform(0.001, 0.003) if rng.random() < 0.5 else 0.0  # a can's rolled rims
+def _cylinder(radius: float, height: float, bevel: float) -> trimesh.Trimesh:
+    """A solid cylinder standing on z = 0, its two rims bevelled by `bevel` (0: sharp)."""
     if bevel > 0.0:
         outer = [
             (radius - bevel, 0.0),
@@ -120,7 +118,14 @@ def _make_cylinder(rng: np.random.Generator) -> Shape:
         ]
     else:
         outer = [(radius, 0.0), (radius, height)]
-    solid = _revolved([(0.0, 0.0), *outer, (0.0, height)], sections=40)
+    return _revolved([(0.0, 0.0), *outer, (0.0, height)], sections=40)
+
+
+def _make_cylinder(rng: np.random.Generator) -> Shape:
+    radius = rng.uniform(0.0125, 0.035)
+    height = rng.uniform(0.04, 0.14)
+    bevel = rng.uniform(0.001, 0.003) if rng.random() < 0.5 else 0.0  # a can's rolled rims
+    solid = _cylinder(radius, height, bevel)
     return solid, [solid.convex_hull]
 
 
