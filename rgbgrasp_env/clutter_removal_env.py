@@ -782,6 +782,11 @@ def check_env_arguments(
     height, width = image_size
     CameraIntrinsics.from_hfov(width, height, hfov_deg)  # raises for a bad size or field of view
     if isinstance(object_set, (str, os.PathLike)) and not is_built_in_object_set(object_set):
+        if not Path(object_set).exists():
+            sets = " | ".join(BUILT_IN_OBJECT_SETS)
+            raise FileNotFoundError(
+                f"mesh folder {object_set} does not exist (the built-in object sets: {sets})"
+            )
         mesh_files(object_set)  # the folder and its file names; the meshes load later
     return prepare_trajectory(trajectory, workspace, num_views, trajectory_config)
 

@@ -69,3 +69,10 @@ def test_the_env_takes_the_low_sets_by_name():
     names = [o.mesh.name for o in env.unwrapped.world.objects]
     assert names and all(n.startswith("low_") for n in names)
     env.close()
+
+
+def test_a_set_name_that_is_no_set_nor_folder_names_the_sets():
+    from rgbgrasp_env.clutter_removal_env import check_env_arguments
+
+    with pytest.raises(FileNotFoundError, match="lowest does not exist .*low \\| test\\+low"):
+        check_env_arguments(object_set="lowest")
