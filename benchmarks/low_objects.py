@@ -15,9 +15,11 @@ session continues with the same command):
   same seeds, in `--out` (one run directory each). NeRF methods share one fit cache
   (`--fit-cache`, not committed), so a state both detectors reach is fitted once.
 
-Then `benchmarks/results/low_objects_oracle.{json,md}` (the oracle's rows) and
-`benchmarks/results/low_objects.{json,md}`: per method, detector and scene, SR and DR over all
-objects, and over the low objects alone (placed, removed). The
+Then `benchmarks/results/low_objects_oracle.{json,md}` (the oracle's rows),
+`benchmarks/results/low_objects.{json,md}` (per method, detector and scene, SR and DR over all
+objects, and over the low objects alone: placed, removed) and
+`benchmarks/results/low_objects_paired.{json,md}` (the two detectors' differences, paired by
+seed). The
 decision benchmark's pairing on the standard states is `rgbgrasp-decisions` and
 `benchmarks.studies.decision_observations` (the commands are in `low_objects.md`).
 """
@@ -35,9 +37,15 @@ import numpy as np
 import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks import clutter_removal
 from benchmarks.environment.oracle_grasps import run as oracle_run
-from benchmarks.results_file import RESULTS_DIR, write_results
+from benchmarks.results_file import RESULTS_DIR, invoked_command, write_results
 from rgbgrasp_env.oracle_grasps import OracleConfig
-from rgbgrasp_env.protocol.statistics import ratio_ci95, round4, round_interval
+from rgbgrasp_env.protocol.statistics import (
+    excludes_zero,
+    paired_ratio_difference,
+    ratio_ci95,
+    round4,
+    round_interval,
+)
 
 RUNS_DIR = RESULTS_DIR / "runs" / "low_objects"
 """Where the rounds' run directories and the oracle's rows (`oracle_rows.json`) go."""
@@ -158,6 +166,32 @@ def rounds_rows(run_dir: Path, detector: str, placed: dict) -> list[dict]:
     return rows
 
 
+def paired_rows(run_dirs: dict[str, Path], method: str) -> list[dict]:
+    """Per scene, the shipped detector's SR and DR less the former one's, paired by seed
+    (`paired_ratio_difference`: the same scene, each detector's own round in it)."""
+    rounds = {
+        detector: {(r["scene"], r["seed"]): r for r in _read_jsonl(path / "rounds.jsonl")}
+        for detector, path in run_dirs.items()
+    }
+    pads, former = rounds["pads"], rounds["former"]
+    rows = []
+    for scene in dict.fromkeys(scene for scene, _ in pads):
+        keys = sorted(k for k in pads if k[0] == scene and k in former)
+        row = {"method": method, "scene": scene, "rounds": len(keys)}
+        for rate, (num, den) in {
+            "sr": ("successes", "attempts"),
+            "dr": ("removed", "objects"),
+        }.items():
+            a = [(pads[k][num], pads[k][den]) for k in keys]
+            b = [(former[k][num], former[k][den]) for k in keys]
+            difference, interval = paired_ratio_difference(a, b)
+            row[f"{rate}_difference"] = round4(difference)
+            row[f"{rate}_difference_ci95"] = round_interval(interval)
+            row[f"{rate}_significant"] = excludes_zero(round_interval(interval))
+        rows.append(row)
+    return rows
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.low_objects", description=__doc__.split("\n\n")[0]
@@ -184,12 +218,16 @@ def main(argv: Sequence[str] | None = None) -> None:
                 run_dir = args.out / f"{method.replace('-', '_')}_{detector}"
                 run_rounds(run_dir, method, detector, args.rounds, args.workers, args.fit_cache)
     placed: dict = {}
-    rows = []
+    rows, paired = [], []
     for method in args.methods:
-        for detector in DETECTORS:
-            run_dir = args.out / f"{method.replace('-', '_')}_{detector}"
+        run_dirs = {d: args.out / f"{method.replace('-', '_')}_{d}" for d in DETECTORS}
+        for detector, run_dir in run_dirs.items():
             if (run_dir / "rounds.jsonl").exists():
                 rows += rounds_rows(run_dir, detector, placed)
+        if all((d / "rounds.jsonl").exists() for d in run_dirs.values()):
+            paired += paired_rows(run_dirs, method)
+    # The command that makes the runs and the tables (`--table-only` only remakes the tables).
+    command = invoked_command().replace(" --table-only", "")
     oracle_path = args.out / "oracle_rows.json"
     if oracle_path.exists():
         write_results(
@@ -198,6 +236,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             "Low objects: the oracle on isolated objects",
             out_dir=args.results,
             notes=ORACLE_NOTES,
+            command=command,
         )
     write_results(
         "low_objects",
@@ -205,6 +244,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         "Low objects: rounds of the low set mixed into the test set",
         out_dir=args.results,
         notes=ROUNDS_NOTES,
+        command=command,
+    )
+    write_results(
+        "low_objects_paired",
+        paired,
+        "Low objects: the shipped detector against the former, paired by seed",
+        out_dir=args.results,
+        notes=PAIRED_NOTES,
+        command=command,
     )
 
 
@@ -212,6 +260,12 @@ ORACLE_NOTES = (
     "The oracle (`rgbgrasp_env.oracle_grasps`: the true mesh and pose, straight down) on one\n"
     "object per seed, diffuse, packed placement, the real Franka hand; `table_clearance_m`: how\n"
     "high above the table its fingertips stay (6 mm until 2026-12-25, 3 mm now, the detector's).\n"
+)
+PAIRED_NOTES = (
+    "`*_difference`: the rate with the detector as it ships (`plan_on_pads=True`) less the rate\n"
+    "with the former one, over the rounds both played on the same seeds; `*_ci95`: the 95 %\n"
+    "interval of the paired ratio difference (`rgbgrasp_env.protocol.statistics`); significant\n"
+    "where it excludes 0.\n"
 )
 ROUNDS_NOTES = (
     "`detector`: `pads`, the antipodal detector as it ships (`plan_on_pads=True`); `former`, as\n"
