@@ -47,14 +47,22 @@ __all__ = [
     "undecided_states",
 ]
 
-REFERENCES = ("gt-depth-retry", "rgbd-fused-walls-14mm-retry", "gt-depth", "rgbd-fused")
+REFERENCES = (
+    "gt-depth-pads",
+    "rgbd-fused-pads",
+    "gt-depth-retry",
+    "rgbd-fused-walls-14mm-retry",
+    "gt-depth",
+    "rgbd-fused",
+)
 """The variants every other one is compared with, state by state: the ceiling and fused sensor
-depth as they are built now (the detector's thin-wall floor, `AntipodalDetectorConfig.
-min_chord_estimated`, and its second try on more contacts, `retry_contacts`), then both as
-logged before either existed."""
-CHOSEN = "rgbgrasp-fused-walls-14mm-retry"
+depth as they are built now (the detector on the pads, `AntipodalDetectorConfig.plan_on_pads`),
+then as they were before it (with the thin-wall floor, `min_chord_estimated`, and the second try
+on more contacts, `retry_contacts`), then as logged before either of those existed."""
+CHOSEN = "rgbgrasp-pads"
 """The agent's default configuration: the variant its row marks as `chosen` (trainer seed 0,
-the fused MLP kernel, the thin-wall floor, the detector's second try)."""
+the fused MLP kernel, the thin-wall floor, the detector's second try, the detector on the
+pads). `rgbgrasp-fused-walls-14mm-retry` is the same before the pads."""
 RESULTS_NAME = "decision_benchmark"
 """The file stem of the tables: `<stem>.{json,md}`, `<stem>_paired.*` and `<stem>_fits.*`."""
 COMMAND = "python -m benchmarks.decision_benchmark run"
