@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from benchmarks.low_objects import rounds_rows
+from benchmarks.environment.low_objects import rounds_rows
 
 
 def _write(path, records):

@@ -2,7 +2,8 @@
 oracle on isolated ones, and whole rounds of the low set mixed into the test set ("test+low"),
 for the antipodal detector as it ships (`plan_on_pads`) and as it was before.
 
-    python -m benchmarks.low_objects [--methods gt-depth rgbgrasp] [--rounds 10] [--workers 2]
+    python -m benchmarks.environment.low_objects [--methods gt-depth rgbgrasp] [--rounds 10] \
+        [--workers 2]
 
 Runs, each resumed where it stopped when the command is given again (a run longer than a
 session continues with the same command):
@@ -194,7 +195,7 @@ def paired_rows(run_dirs: dict[str, Path], method: str) -> list[dict]:
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.low_objects", description=__doc__.split("\n\n")[0]
+        prog="python -m benchmarks.environment.low_objects", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("--methods", nargs="+", default=["gt-depth", "rgbgrasp"])
     parser.add_argument("--rounds", type=int, default=10, help="rounds per cell (10)")
