@@ -109,11 +109,11 @@ class AntipodalDetectorConfig:
     casing, the fingers at their widest) on the floor, `table_clearance` above the table, so a
     tilted approach goes as low as a straight one; a candidate there whose fingertips are
     within `min_depth` of the floor is deep enough when they reach `min_depth_at_floor` past
-    the material, since no hand goes deeper; contacts are
-    judged on the pads (`HandGeometry.pad_length`), not on the whole finger. False: the
-    detector before 2026-12-25: the deepest candidate puts the contact's column of the tips
-    2 mm above the floor, `min_depth` everywhere, contacts anywhere between the first material
-    and the tips; it grasps nothing lower than about 15 mm (`benchmarks/results/low_objects.md`)."""
+    the material, since no hand goes deeper; contacts are judged on the pads
+    (`HandGeometry.pad_length`), not on the whole finger. False: the detector before
+    2026-12-25: the deepest candidate puts the contact's column of the tips 2 mm above the
+    floor, `min_depth` everywhere, contacts anywhere between the first material and the tips;
+    it grasps nothing lower than about 15 mm (`benchmarks/results/low_objects.md`)."""
     min_depth_at_floor: float = 0.002
     """Least reach of the fingertips past the first material for a hand at its floor
     (`plan_on_pads`): the pads then hold all of a low object's side above the floor."""

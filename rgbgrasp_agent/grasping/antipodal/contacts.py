@@ -30,12 +30,11 @@ def antipodal_quality(
     contacts lie in the friction cone, one has evidence and the quality is at least
     `min_antipodal`.
 
-    Normals are sampled over each pad: across its breadth, and along the approach between the
-    first material of the run's outermost column (or the pad's back end, when that is nearer
-    the tips and `plan_on_pads`) and the fingertips. The rim itself is left
-    out: its normals blend the top and the side, and a side the cameras missed leaves only the
-    rim, which then counts as no evidence (scored low) rather than as a bad contact. A corner
-    shows both its faces.
+    Normals are sampled over each pad: across its breadth, and along the approach between the first
+    material of the run's outermost column (or the pad's back end, when that is nearer the tips and
+    `plan_on_pads`) and the fingertips. The rim itself is left out: its normals blend the top and
+    the side, and a side the cameras missed leaves only the rim, which then counts as no evidence
+    (scored low) rather than as a bad contact. A corner shows both its faces.
     """
     cfg = config
     silhouette = silhouette_alignment(c, maps, grid, hand, cfg.edge_window)  # (N, 2)

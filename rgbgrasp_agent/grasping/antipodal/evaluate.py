@@ -1,16 +1,15 @@
 """The checks of a batch of candidate rays, one function per stage, and the batch pipeline.
 
-Each ray is read once on the front-depth maps along its closing axis, under the pads (every
-cell across their breadth): the *profile*, the first material along the approach per cell.
-Then it is tried at every TCP depth. Per candidate, the run of occupied cells through the
-contact is the object between the fingers: it sets the opening width and re-centres the TCP.
-A candidate is dropped when the run is wider than the hand, when the columns the fingers sweep
-through on the way in hold material in front of the fingertips, when the fingertips reach less
-than `min_depth` past the run's first material (`min_depth_at_floor` for a hand as low as
-the table allows), when a corner of the hand goes below the table,
-when the casing's footprint holds material in front of its face, or when the contacts fall
-outside the friction cone (`contacts.py`). Survivors are scored. Frames: world, metres; map
-reads are in cells of the maps' planes.
+Each ray is read once on the front-depth maps along its closing axis, under the pads (every cell
+across their breadth): the *profile*, the first material along the approach per cell. Then it is
+tried at every TCP depth. Per candidate, the run of occupied cells through the contact is the object
+between the fingers: it sets the opening width and re-centres the TCP. A candidate is dropped when
+the run is wider than the hand, when the columns the fingers sweep through on the way in hold
+material in front of the fingertips, when the fingertips reach less than `min_depth` past the run's
+first material (`min_depth_at_floor` for a hand as low as the table allows), when a corner of the
+hand goes below the table, when the casing's footprint holds material in front of its face, or when
+the contacts fall outside the friction cone (`contacts.py`). Survivors are scored. Frames: world,
+metres; map reads are in cells of the maps' planes.
 """
 
 from __future__ import annotations
