@@ -39,7 +39,9 @@ import rgbgrasp_env  # noqa: F401  (registers the environments)
 from benchmarks import clutter_removal
 from benchmarks.environment.oracle_grasps import run as oracle_run
 from benchmarks.results_file import RESULTS_DIR, invoked_command, write_results
+from rgbgrasp_agent.policy import METHODS
 from rgbgrasp_env.oracle_grasps import OracleConfig
+from rgbgrasp_env.protocol.records import read_jsonl
 from rgbgrasp_env.protocol.statistics import (
     excludes_zero,
     paired_ratio_difference,
@@ -94,44 +96,45 @@ def run_rounds(
         argv += ["--object-set", OBJECT_SET, "--rounds", str(rounds), "--out", str(run_dir)]
         for key, value in DETECTORS[detector].items():
             argv += ["--detector-option", f"{key}={json.dumps(value)}"]
-        if method.startswith(("rgbgrasp", "instant-ngp")):
+        if METHODS.get(method).reconstructor == "nerf":  # the fits are worth keeping
             argv += ["--reconstructor-option", f"fit_cache={fit_cache}"]
     clutter_removal.main([*argv, "--workers", str(workers)])
 
 
-def placed_objects(scene: str, seed: int, num_objects: int) -> list[str]:
-    """Names of the objects the round of `scene` and `seed` starts with (the scene is the
-    same whatever the views, so it is built with one small view)."""
+def placed_objects(scene: str, seeds: list[int], num_objects: int) -> dict[int, list[str]]:
+    """Names of the objects each round of `scene` with one of `seeds` starts with, by seed
+    (the scene is the same whatever the views, so one environment with one small view builds
+    them all)."""
     env = gym.make(
         f"RGBGrasp/{scene.capitalize()}-v1", object_set=OBJECT_SET, num_objects=num_objects,
         num_views=1, image_size=(48, 64), materials="mixed",
     )  # fmt: skip
-    env.reset(seed=seed)
-    world = env.unwrapped.world
-    names = [world.objects[i].mesh.name for i in np.flatnonzero(world.present)]
+    placed = {}
+    for seed in seeds:
+        env.reset(seed=seed)
+        world = env.unwrapped.world
+        placed[seed] = [world.objects[i].mesh.name for i in np.flatnonzero(world.present)]
     env.close()
-    return names
-
-
-def _read_jsonl(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return placed
 
 
 def rounds_rows(run_dir: Path, detector: str, placed: dict) -> list[dict]:
     """Rows per (method, scene) of a run directory: all objects, and the low ones alone."""
     config = json.loads((run_dir / "config.json").read_text())
-    rounds = _read_jsonl(run_dir / "rounds.jsonl")
-    attempts = _read_jsonl(run_dir / "attempts.jsonl")
+    rounds = read_jsonl(run_dir / "rounds.jsonl")
+    attempts = read_jsonl(run_dir / "attempts.jsonl")
     rows = []
     for scene in config["scenes"]:
         cell = [r for r in rounds if r["scene"] == scene]
         if not cell:
             continue
+        missing = [r["seed"] for r in cell if (scene, r["seed"]) not in placed]
+        if missing:
+            built = placed_objects(scene, missing, config["num_objects"])
+            placed.update({(scene, seed): names for seed, names in built.items()})
         low_placed, low_removed = [], []
         for r in cell:
             key = (scene, r["seed"])
-            if key not in placed:
-                placed[key] = placed_objects(scene, r["seed"], config["num_objects"])
             low = [n for n in placed[key] if n.startswith(LOW_PREFIX)]
             grasped = {
                 a["grasped_object"]
@@ -171,7 +174,7 @@ def paired_rows(run_dirs: dict[str, Path], method: str) -> list[dict]:
     """Per scene, the shipped detector's SR and DR less the former one's, paired by seed
     (`paired_ratio_difference`: the same scene, each detector's own round in it)."""
     rounds = {
-        detector: {(r["scene"], r["seed"]): r for r in _read_jsonl(path / "rounds.jsonl")}
+        detector: {(r["scene"], r["seed"]): r for r in read_jsonl(path / "rounds.jsonl")}
         for detector, path in run_dirs.items()
     }
     pads, former = rounds["pads"], rounds["former"]
